@@ -1,0 +1,33 @@
+"""Physical constants and model defaults, defined once, with units and sources.
+
+Internal units (model_notes, "Units"): mean grain diameter d, grain density rho_p and buoyancy-reduced
+gravity g~ = (1 - 1/s) g. Then rho_f = 1/s, nu = sqrt(s)/Ga, tau = Theta, u* = sqrt(s Theta) and the
+time unit is sqrt(d/g~).
+"""
+import math
+
+# --- SI constants used only at the edges (material conversion, planetary calculator) ---
+STANDARD_GRAVITY = 9.80665  # [m s^-2] CGPM 1901
+
+# --- Fluid closure (Pähtz & Durán 2020, supplement Eqs. S1-S3) ---
+KAPPA = 0.4  # [-] von Kármán constant
+MIXING_LENGTH_RC = 7.0  # [-] R_c of the mixing-length damping, Eq. S3
+
+# --- Drag law C_d = (sqrt(C_inf) + sqrt(Re_c/Re))^2 (model_notes, "Fluid forces", tag [T]) ---
+DRAG_C_INF = 0.5  # [-] spheres (about 1 for natural grains)
+DRAG_RE_C = 24.0  # [-]
+ADDED_MASS_COEFFICIENT = 0.5  # [-] C_a of a sphere: added mass = C_a rho_f V
+ADDED_MASS_AUTO_MAX_S = 100.0  # [-] "auto" switches added mass on for s below this (its effect ~ 1/(2s))
+
+# --- Contacts (model_notes, "Contacts") ---
+# k_n = 5000 m g/d with m = rho_p pi d^3/6 [T]; in units of rho_p g~ d^2 that is 5000 pi/6.
+DEFAULT_STIFFNESS = 5000.0 * math.pi / 6.0  # [rho_p g~ d^2]
+TANGENTIAL_STIFFNESS_RATIO = 2.0 / 7.0  # [-] k_t/k_n (tangential and normal periods match for spheres)
+DEFAULT_RESTITUTION = 0.9  # [-] paper [S]
+DEFAULT_FRICTION = 0.5  # [-] paper [S]
+DEFAULT_POLYDISPERSITY = 0.2  # [-] relative half-width of a uniform diameter distribution [U]
+DEFAULT_DT_FRACTION = 1.0 / 20.0  # [-] dt = fraction * binary contact time of the smallest pair [T]
+
+# --- Packing references (used by tests and bed preparation) ---
+RANDOM_CLOSE_PACKING_3D = 0.64  # [-] monodisperse spheres, Scott & Kilgour 1969
+RANDOM_CLOSE_PACKING_2D_DISKS = 0.82  # [-] area fraction of 2D disks, Berryman 1983 / O'Hern et al. 2003
