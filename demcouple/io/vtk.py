@@ -7,10 +7,10 @@ never kernels or ``Simulation``; pyvista is imported lazily so the ``.pvd`` help
 Size of a frame (``byte_format="appended"``, the default: raw appended binary, zlib-compressed blocks).
 Per grain, uncompressed: position 24 B, radius 8, velocity 24, angular_velocity 24, drag 24 (float64),
 contact_count 4 (int32), glued 1 (uint8), and the vertex cell 17 (int64 connectivity + offset, uint8 type):
-``BYTES_PER_GRAIN = 150`` B, plus about 3 kB of XML header per file. zlib gains little on float64 state
-(about 10 %, most on the radius, glued and cell arrays), so ``estimate_bytes_per_frame`` is an upper bound.
-Example: 2000 grains are 0.3 MB per frame, so a 200 MB budget holds about 650 frames; pick the interval
-with ``interval_for_budget``.
+``BYTES_PER_GRAIN = 150`` B, plus at most 4 kB of XML header per file (``HEADER_BYTES``). zlib shrinks the
+int and cell arrays; measured on random float64 state the files hold about 105 B per grain, so
+``estimate_bytes_per_frame`` is an upper bound (~1.4x). Example: 2000 grains are at most 0.3 MB per frame
+(0.21 MB measured), so a 200 MB budget holds at least 650 frames; pick the interval with ``interval_for_budget``.
 """
 from __future__ import annotations
 

@@ -2,9 +2,11 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import types
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -122,3 +124,41 @@ def test_series_opens_in_pyvista(run_dir):
     # each file on its own, as pyvista.read opens it
     for t, f in vtk.read_pvd(root / "vtk" / "grains.pvd"):
         assert pv.read(root / "vtk" / f).n_points == dict((tt, n) for tt, n, _ in FRAMES)[t]
+
+
+def _purple_fraction(png):
+    """Share of pixels in the dark purple that viridis gives to resting grains (68, 1, 84), shaded."""
+    import pyvista as pv
+
+    shot = pv.read(png)
+    rgb = np.asarray(shot.point_data[shot.point_data.keys()[0]])[:, :3].astype(int)
+    return float(np.mean((rgb[:, 1] < 25) & (rgb[:, 2] > 25) & (rgb[:, 0] > 0.5 * rgb[:, 2])))
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("pvpython") is None or shutil.which("xvfb-run") is None,
+                    reason="needs ParaView's pvpython and xvfb-run (Debian: python3-paraview, xvfb)")
+def test_example_script_renders_a_screenshot(tmp_path):
+    # a resting bed of 400 grains and one moving grain, so almost every grain is drawn in dark purple
+    ix, iy, iz = np.meshgrid(np.arange(20), np.arange(4), np.arange(5), indexing="ij")
+    pos = np.c_[ix.ravel(), iy.ravel(), iz.ravel() + 0.5].astype(float)
+    n = len(pos)
+    vel = np.zeros((n, 3))
+    vel[-1, 0] = 5.0
+    z = np.linspace(0.0, 20.0, 21)
+    state = types.SimpleNamespace(position=pos, velocity=vel, omega=np.zeros((n, 3)), radius=np.full(n, 0.5),
+                                  fixed=np.zeros(n, np.uint8))
+    sim = types.SimpleNamespace(time=0.0, step=0, state=state, contact_count=lambda: np.zeros(n, int),
+                                fluid_force=np.zeros((n, 3)),
+                                fluid_profile=types.SimpleNamespace(z=z, u=np.sqrt(z), l_m=0.4 * z,
+                                                                    tau_f=np.ones(20), phi=np.zeros(20)))
+    vtk.VTKWriter(tmp_path, interval=1.0).write(sim)
+
+    script = Path(__file__).resolve().parents[2] / "examples" / "paraview_grains.py"
+    png = tmp_path / "shot.png"
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}  # headless: the script uses xvfb-run
+    proc = subprocess.run([shutil.which("pvpython"), str(script), str(tmp_path), "--screenshot", str(png),
+                           "--resolution", "400", "300"], capture_output=True, text=True, timeout=180, env=env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    # the bed covers ~6 % of the frame; the fluid line, bars and text are not this purple (measured: 0.1 %)
+    assert _purple_fraction(png) > 0.03

@@ -146,7 +146,9 @@ def test_pvd_survives_sigkill(tmp_path):
         "p = PVDCollection(sys.argv[1])\n"
         "for i in range(10**6): p.add(0.5 * i, f'g_{i:06d}.vtu')\n"
     )
-    proc = subprocess.Popen([sys.executable, "-c", script, str(tmp_path / "g.pvd")])
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(vtk.__file__).parents[2]),
+                                                        os.environ.get("PYTHONPATH", "")]))
+    proc = subprocess.Popen([sys.executable, "-c", script, str(tmp_path / "g.pvd")], env=env)
     try:
         deadline = time.monotonic() + 20.0
         while time.monotonic() < deadline:
