@@ -1,0 +1,113 @@
+"""Particle → column averaging with exact sphere slices, and column → particle interpolation.
+
+Each sphere is shared among the horizontal fluid cells by the exact volume of the slice of the sphere in each
+cell (model_notes, "Fluid (supplement Eqs. S1–S3)", momentum feedback [T]). Per cell k of width Δz_k and
+horizontal area A (the domain's x–y area [d²]), one DEM step adds
+
+    φ_k += V_ik / (A Δz_k),   f_k += F_i V_ik/V_i / (A Δz_k),   B_k += β_i V_ik/V_i / (A Δz_k),
+
+with V_ik the volume of sphere i in cell k, F_i its streamwise fluid force [ρp g~ d³] and β_i its drag
+coefficient [ρp d³ sqrt(g~/d)] (the drag is β_i (u − v_i)). The part of a sphere below the wall is counted in
+the first cell and the part above the top in the last one, so that Σ_k A Δz_k f_k = Σ_i F_i exactly (momentum
+conservation) and Σ_k A Δz_k φ_k = Σ_i V_i for any placement.
+
+Layers: law ``sphere_slab_volume``; kernels ``deposit_to_cells`` (a serial scatter: many grains write the same
+cell, so no prange here) and ``interpolate_velocity``.
+"""
+from __future__ import annotations
+
+import math
+
+from demcouple._jit import jit
+
+
+@jit
+def sphere_cap_primitive(x, radius):
+    """W(x) = π (r² x − x³/3) [d³]; the sphere volume between heights a <= b (relative to the centre, both
+    in [−r, r]) is W(b) − W(a). Summing slices as differences of W telescopes, so shares add up exactly."""
+    return math.pi * (radius * radius * x - x * x * x / 3.0)
+
+
+@jit
+def sphere_slab_volume(z_center, radius, z_lo, z_hi):
+    """Exact volume [d³] of the sphere (centre height z_center [d], radius [d]) between z_lo <= z_hi [d].
+
+    V = π [r² (b − a) − (b³ − a³)/3], a = clamp(z_lo − z_c, −r, r), b = clamp(z_hi − z_c, −r, r).
+    """
+    a = min(max(z_lo - z_center, -radius), radius)
+    b = min(max(z_hi - z_center, -radius), radius)
+    if b <= a:
+        return 0.0
+    return math.pi * (radius * radius * (b - a) - (b * b * b - a * a * a) / 3.0)
+
+
+@jit
+def find_cell(faces, z):
+    """Index k of the cell faces[k] <= z < faces[k+1] (binary search, O(log n)); clamped to [0, n_cells − 1]."""
+    n = faces.shape[0] - 1
+    if z < faces[1]:
+        return 0
+    if z >= faces[n - 1]:
+        return n - 1
+    lo = 1
+    hi = n - 1  # invariant: faces[lo] <= z < faces[hi]
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if faces[mid] <= z:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@jit
+def deposit_to_cells(z, radius, weight_x, weight_b, faces, area, phi_out, f_out, b_out):
+    """Add one DEM step's sphere-slice shares to phi_out, f_out, b_out (n_cells,) (module docstring).
+
+    z, radius (n,) [d]: centre heights and radii; weight_x (n,) [ρp g~ d³] streamwise fluid force on each
+    grain; weight_b (n,) [ρp d³ sqrt(g~/d)] drag coefficient β_i; faces (n_cells + 1,) [d]; area [d²].
+    Accumulates (the caller zeroes the arrays and divides by the number of steps): φ [-], f [ρp g~],
+    B [ρp sqrt(g~/d)]. Parts below faces[0] go to cell 0, parts above faces[-1] to the last cell.
+    Cost O(log n_cells + cells spanned) per grain. Returns 0.
+    """
+    n_cells = faces.shape[0] - 1
+    for i in range(z.shape[0]):
+        zc = z[i]
+        r = radius[i]
+        v_sphere = (4.0 / 3.0) * math.pi * r * r * r
+        fx = weight_x[i] / v_sphere
+        fb = weight_b[i] / v_sphere
+        k = find_cell(faces, zc - r)
+        w_lo = sphere_cap_primitive(-r, r)  # W at the lower edge of the current slice
+        while True:
+            if k == n_cells - 1:
+                x_hi = r  # the rest of the sphere (above the top, too) goes to the last cell
+            else:
+                x_hi = min(max(faces[k + 1] - zc, -r), r)
+            w_hi = sphere_cap_primitive(x_hi, r)
+            v = w_hi - w_lo
+            w_lo = w_hi
+            inv = 1.0 / (area * (faces[k + 1] - faces[k]))
+            phi_out[k] += v * inv
+            f_out[k] += fx * v * inv
+            b_out[k] += fb * v * inv
+            if x_hi >= r:
+                break
+            k += 1
+    return 0
+
+
+@jit
+def interpolate_velocity(z, faces, u, out):
+    """Fluid velocity at the grain centres: linear in z between faces (u lives on the faces).
+
+    z (n,) [d]; faces, u (n_cells + 1,) [d], [sqrt(g~ d)]; writes out (n,) [sqrt(g~ d)]; heights are clamped
+    to [faces[0], faces[-1]]. O(log n_cells) per grain. Returns 0.
+    """
+    top = faces[faces.shape[0] - 1]
+    for i in range(z.shape[0]):
+        zi = min(max(z[i], faces[0]), top)
+        k = find_cell(faces, zi)
+        t = (zi - faces[k]) / (faces[k + 1] - faces[k])
+        out[i] = u[k] + t * (u[k + 1] - u[k])
+    return 0
