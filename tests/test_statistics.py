@@ -1,0 +1,162 @@
+"""Block averaging and steady-state detection against closed forms (demcouple/statistics.py)."""
+import io
+import math
+
+import numpy as np
+import pytest
+
+from demcouple.progress import ProgressBar
+from demcouple.statistics import SteadyState, block_average, detect_steady_state, relative_error_reached
+
+
+def ar1(n, a, rng, sigma=1.0):
+    """Stationary AR(1): x_i = a x_{i-1} + e_i with unit (sigma^2) stationary variance."""
+    e = rng.standard_normal(n) * sigma * math.sqrt(1.0 - a * a)
+    x = np.empty(n)
+    x[0] = rng.standard_normal() * sigma
+    for i in range(1, n):
+        x[i] = a * x[i - 1] + e[i]
+    return x
+
+
+def ar1_standard_error(n, a, sigma=1.0):
+    """Closed form sqrt(var of the mean) ~ sigma/sqrt(n) sqrt((1 + a)/(1 - a))."""
+    return sigma / math.sqrt(n) * math.sqrt((1.0 + a) / (1.0 - a))
+
+
+# --- block_average ----------------------------------------------------------------------------------------
+def test_white_noise():
+    n = 2**14
+    x = np.random.default_rng(0).standard_normal(n) * 3.0 + 7.0
+    ba = block_average(x)
+    assert ba.converged
+    assert ba.mean == pytest.approx(x.mean())
+    assert ba.std_error == pytest.approx(3.0 / math.sqrt(n), rel=0.05)
+    assert ba.correlation_time == pytest.approx(1.0, abs=0.1)
+
+
+@pytest.mark.parametrize("a", [0.5, 0.9])
+def test_ar1_matches_the_closed_form(a):
+    n = 2**15
+    ratios = []
+    for seed in range(3):
+        ba = block_average(ar1(n, a, np.random.default_rng(seed)))
+        assert ba.converged and ba.n_blocks >= 8
+        ratios.append(ba.std_error / ar1_standard_error(n, a))
+        assert ba.correlation_time == pytest.approx((1 + a) / (1 - a), rel=0.3)
+    assert np.mean(ratios) == pytest.approx(1.0, abs=0.1)
+    # and clearly larger than the naive estimate that ignores the correlation
+    assert np.mean(ratios) > 1.5 * math.sqrt((1 - a) / (1 + a))
+
+
+def test_ar1_standard_error_is_larger_than_naive():
+    x = ar1(2**14, 0.95, np.random.default_rng(1))
+    ba = block_average(x)
+    naive = x.std(ddof=1) / math.sqrt(x.size)
+    assert ba.std_error > 3.0 * naive
+    assert ba.block_size > 1
+
+
+def test_short_and_constant_series():
+    assert block_average(np.full(100, 2.0)).std_error == 0.0
+    short = block_average([1.0, 2.0, 3.0])
+    assert not short.converged and short.n_blocks == 3
+    with pytest.raises(ValueError):
+        block_average([1.0])
+    with pytest.raises(ValueError):
+        block_average([1.0, np.nan, 2.0])
+
+
+def test_drift_does_not_converge():
+    t = np.linspace(0.0, 1.0, 4096)
+    ba = block_average(t + 0.01 * np.random.default_rng(3).standard_normal(t.size))
+    assert not ba.converged
+
+
+# --- detect_steady_state ----------------------------------------------------------------------------------
+N, T_END, TAU = 4000, 100.0, 10.0
+TIME = np.linspace(0.0, T_END, N)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_relaxation_plus_ar1_noise(seed):
+    rng = np.random.default_rng(seed)
+    q = 2.0 + 10.0 * np.exp(-TIME / TAU) + ar1(N, 0.9, rng)
+    m = 1.0 - 5.0 * np.exp(-TIME / TAU) + 0.5 * ar1(N, 0.8, rng)
+    state = detect_steady_state(TIME, [q, m])
+    assert isinstance(state, SteadyState) and state.steady
+    assert 1.5 * TAU <= state.t_steady <= 0.8 * T_END
+    assert TIME[state.index] == state.t_steady
+
+
+@pytest.mark.parametrize("seed", [0, 1, 3])
+def test_stationary_noise_is_steady_from_the_start(seed):
+    rng = np.random.default_rng(seed)
+    state = detect_steady_state(TIME, [ar1(N, 0.9, rng), ar1(N, 0.5, rng)])
+    assert state.steady and state.t_steady <= 0.1 * T_END
+
+
+def test_linear_ramp_is_never_steady():
+    assert detect_steady_state(TIME, 0.05 * TIME) == SteadyState(False, None, None)
+    rng = np.random.default_rng(4)
+    noisy = 0.2 * TIME + ar1(N, 0.9, rng)  # 20 sigma over the record
+    assert not detect_steady_state(TIME, noisy).steady
+    # one drifting series among stationary ones is enough to fail
+    assert not detect_steady_state(TIME, [ar1(N, 0.5, rng), noisy]).steady
+
+
+def test_too_short_record():
+    assert not detect_steady_state(TIME[:20], np.zeros(20)).steady
+    with pytest.raises(ValueError):
+        detect_steady_state(TIME, [np.zeros(N - 1)])
+
+
+def test_relative_error_reached():
+    rng = np.random.default_rng(5)
+    x = 10.0 + ar1(2**13, 0.8, rng)
+    se = block_average(x).std_error / 10.0
+    assert relative_error_reached(x, 2.0 * se)
+    assert not relative_error_reached(x, 0.5 * se)
+    assert not relative_error_reached(x[:10], 1.0)
+
+
+# --- progress bar (demcouple/progress.py) -----------------------------------------------------------------
+class FakeClock:
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        return self.now
+
+
+class FakeTTY(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_plain_lines_every_ten_percent():
+    out, clock = io.StringIO(), FakeClock()
+    bar = ProgressBar(100.0, stream=out, clock=clock)
+    assert not bar.enabled  # StringIO is not a TTY
+    for i in range(1001):
+        clock.now += 0.01
+        bar.update(i * 0.1, 1e4, steady=i > 500, t_steady=40.1)
+    bar.close()
+    lines = out.getvalue().splitlines()
+    assert 10 <= len(lines) <= 12 and "\r" not in out.getvalue()
+    assert "steady: not yet" in lines[1] and "steady: yes (t_s=40.1)" in lines[-1]
+    assert "t = 100/100 sqrt(d/g~)" in lines[-1]
+
+
+def test_progress_bar_rate_limited_on_a_tty():
+    out, clock = FakeTTY(), FakeClock()
+    bar = ProgressBar(10.0, stream=out, clock=clock)
+    assert bar.enabled
+    for i in range(100):  # 100 updates in 1 s of wall clock -> about 4 renders
+        clock.now += 0.01
+        bar.update(i * 0.05, 2e4, steady=None)
+    renders = out.getvalue().count("\r")
+    assert 3 <= renders <= 6
+    bar.close()
+    text = out.getvalue()
+    assert text.endswith("\n") and "[" in text and "steps/s" in text
