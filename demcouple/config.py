@@ -193,8 +193,11 @@ def _build(cls: type, mapping: Mapping, prefix: str):
     for key in mapping:
         if key not in names:
             raise _unknown(prefix, str(key), names)
-    kwargs = {k: v for k, v in mapping.items()}
-    return cls(**kwargs)
+    for f in dataclasses.fields(cls):
+        if (f.name not in mapping and f.default is dataclasses.MISSING
+                and f.default_factory is dataclasses.MISSING):
+            raise SceneError(f"{prefix}.{f.name} is missing: it is required")
+    return cls(**dict(mapping))
 
 
 def _range(key: str, value: float, lo: float | None = None, hi: float | None = None, *,
