@@ -1,0 +1,73 @@
+"""Reduced reproduction of Pähtz & Durán 2020: a Theta sweep at the fluvial condition, then the analysis.
+
+Physics: steady transport over a flat bed of ~8 grain layers, s = 2.65, Ga = 50 (the paper's Fig. 2 fluvial
+example; s^(1/2) Ga = 81, s^(1/4) Ga = 64, so Eq. (1) and vx*_t = 2 sqrt(Theta_t)/kappa should hold).
+Non-dimensional groups: s, Ga, Theta (swept), slope 0.
+
+Reduced sizes (this machine, 2 cores, about an hour in total; to be confirmed once the simulation exists):
+- domain: length 200 d (the paper: 1181 d), quasi-2D slab 1 d wide, ~8 bed layers (~1600 grains);
+- per Theta: DURATION = 300 sqrt(d/g~) simulated, of which the first TRANSIENT = 100 are discarded
+  (the analysis starts at summary.json ``steady_from`` when the run writes it, else at ``--start``);
+- Theta = 0.08, 0.12, 0.2, 0.3, 0.45 (paper threshold at this condition ~0.03-0.05).
+Files: run.h5 snapshots every 0.5 sqrt(d/g~) (400 snapshots of ~1600 grains plus contacts, ~100 MB per run).
+
+Run:  .venv/bin/python benchmarks/reproduce_paper.py [--dry-run] [--out runs/sweep] [--results docs/results]
+Then: ``docs/results/`` holds report.md, fit.json and the figures.
+"""
+from __future__ import annotations
+
+import argparse
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+# Scene
+SCENE = "examples/fluvial.toml"
+THETAS = (0.08, 0.12, 0.2, 0.3, 0.45)
+DOMAIN_LENGTH = 200.0  # [d]
+DURATION = 300.0  # [sqrt(d/g~)]
+TRANSIENT = 100.0  # [sqrt(d/g~)] discarded before averaging
+SNAPSHOT_EVERY = 0.5  # [sqrt(d/g~)]
+
+
+def run_commands(out: Path, python: str) -> list[list[str]]:
+    """``demcouple run`` command lines of the sweep."""
+    exe = str(Path(python).with_name("demcouple"))
+    cmds = []
+    for th in THETAS:
+        cmds.append([exe, "run", SCENE, "--out", str(out / f"theta_{th:g}"), "--set", f"physics.Theta={th:g}",
+                     "--set", f"run.duration={DURATION:g}", "--set", f"domain.length={DOMAIN_LENGTH:g}",
+                     "--set", f"run.snapshot_every={SNAPSHOT_EVERY:g}"])
+    return cmds
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", type=Path, default=Path("runs/sweep"))
+    p.add_argument("--results", type=Path, default=Path("docs/results"))
+    p.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
+    p.add_argument("--skip-runs", action="store_true", help="only analyse existing runs")
+    args = p.parse_args(argv)
+    # Simulation
+    cmds = [] if args.skip_runs else run_commands(args.out, sys.executable)
+    analyze = [sys.executable, "-c", "import sys; from postprocess.cli import analyze_main; "
+               "sys.exit(analyze_main(sys.argv[1:]))",
+               *[str(args.out / f"theta_{th:g}") for th in THETAS], "--out", str(args.results),
+               "--start", f"{TRANSIENT:g}"]
+    # Run
+    for c in cmds + [analyze]:
+        print(shlex.join(c), flush=True)
+        if not args.dry_run:
+            rc = subprocess.call(c)
+            if rc != 0:
+                print(f"failed with status {rc}", file=sys.stderr)
+                return rc
+    # Outputs
+    if not args.dry_run:
+        print(f"report: {args.results / 'report.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

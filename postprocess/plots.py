@@ -1,0 +1,251 @@
+"""Figures of the analysis (counterparts of Pähtz & Durán 2020 Figs. 1, 2, 3b, 4, S1, S2); PNG + CSV each.
+
+Owns all plotting (matplotlib, Agg backend). Every ``fig_*`` writes ``<name>.png`` and ``<name>.csv`` (the
+plotted data) into ``out_dir`` and returns the PNG path. Inputs are ``TransportResult``-like objects,
+``Profiles`` and a ``ScalingFit``; nothing here reads run files.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from demcouple.constants import KAPPA  # noqa: E402
+
+from . import laws  # noqa: E402
+from .transport import dissipation_split, transport_layer_thickness  # noqa: E402
+
+__all__ = ["load_creyssels", "fig1", "fig2", "fig3b", "fig4", "fig_s1", "fig_s2", "all_figures"]
+
+CREYSSELS_CSV = Path("/work/shared/reference/data/creyssels2009_pydune.csv")
+CREYSSELS = {"d": 242e-6, "rho_p": 2500.0, "rho_f": 1.225}  # [m], [kg/m^3] as stated in the CSV header
+
+
+def _write_csv(path: Path, header: Sequence[str], rows) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        for r in rows:
+            w.writerow([f"{v:.10g}" if isinstance(v, (float, np.floating)) else v for v in r])
+
+
+def _save(fig, out_dir: Path, name: str) -> Path:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    png = out_dir / f"{name}.png"
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+    return png
+
+
+def _group_of(r, fit):
+    for g in fit.groups:
+        if math.isclose(g.s, r.s, rel_tol=1e-9) and math.isclose(g.Ga, r.Ga, rel_tol=1e-9):
+            return g
+    return None
+
+
+def load_creyssels(path: Path = CREYSSELS_CSV) -> dict[str, np.ndarray]:
+    """Creyssels et al. 2009 wind-tunnel data (PyDune digitisation): columns of the CSV as arrays."""
+    with open(path) as f:
+        lines = [ln for ln in f if not ln.startswith("#")]
+    rows = list(csv.reader(lines))
+    head, data = rows[0], np.array(rows[1:], float)
+    return {h: data[:, k] for k, h in enumerate(head)}
+
+
+def creyssels_theta_t(data: dict[str, np.ndarray]) -> float:
+    """Theta_t that fits Eq. (4) (kappa, mu_b, c_M of the paper) to the Creyssels data (least squares in Q*)."""
+    from scipy.optimize import minimize_scalar
+
+    th, q = data["Shields"], data["Q_star"]
+    res = minimize_scalar(lambda t: np.sum((laws.paper_rate(th, t) - q) ** 2), bounds=(1e-4, th.min() * 0.999),
+                          method="bounded")
+    return float(res.x)
+
+
+def fig1(results, fit, out_dir: Path) -> Path:
+    """Q*/vx*_t versus M* with Eq. (1) (fitted c_M and the paper's 1.7)."""
+    fig, ax = plt.subplots(figsize=(5, 4))
+    rows = []
+    for g in fit.groups:
+        rr = [r for r in results if _group_of(r, fit) is g]
+        m = np.array([r.M_star for r in rr])
+        y = np.array([r.Q_star for r in rr]) / g.vx_t_eq1.value
+        ax.plot(m, y, "o", label=f"s={g.s:g}, Ga={g.Ga:g}")
+        rows += [(g.s, g.Ga, r.Theta, a, b) for r, a, b in zip(rr, m, y)]
+    mmax = max([r.M_star for r in results] + [1e-3]) * 1.1
+    mm = np.linspace(0, mmax, 100)
+    ax.plot(mm, mm * (1 + fit.c_M.value * mm), "k-", label=f"Eq. (1), c_M={fit.c_M.value:.2f} (fit)")
+    ax.plot(mm, mm * (1 + laws.PAPER_C_M * mm), "k--", label="Eq. (1), c_M=1.7 (paper)")
+    ax.set_xlabel("M*")
+    ax.set_ylabel("Q* / vx*_t")
+    ax.legend(fontsize=7)
+    _write_csv(out_dir / "fig1.csv", ["s", "Ga", "Theta", "M_star", "Q_star_over_vx_t"], rows)
+    return _save(fig, out_dir, "fig1")
+
+
+def fig2(results, profiles, fit, out_dir: Path) -> Path:
+    """D^c-up*/M*^2 versus (z - z_c)/h_c and D^c-down*/M* versus z - z_c, per run (z_c from the collapse)."""
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(8, 4))
+    rows = []
+    for r, p in zip(results, profiles):
+        g = _group_of(r, fit)
+        off = g.zc_offset if g is not None and math.isfinite(g.zc_offset) else 0.0
+        z_c = r.z_r + off
+        e, d_up, d_down = dissipation_split(p)
+        rs = math.sqrt(r.s)
+        h_c = transport_layer_thickness(p, z_c)
+        up, down = d_up / rs / r.M_star ** 2, d_down / rs / r.M_star
+        sel = (e > z_c - 5) & (e < z_c + 20 * max(h_c, 0.1))
+        lab = f"s={r.s:g}, Ga={r.Ga:g}, Θ={r.Theta:g}"
+        a1.plot(up[sel], (e[sel] - z_c) / h_c, label=lab)
+        a2.plot(down[sel], e[sel] - z_c, label=lab)
+        rows += [(r.s, r.Ga, r.Theta, z, z - z_c, (z - z_c) / h_c, u, d) for z, u, d in
+                 zip(e[sel], up[sel], down[sel])]
+    a1.set_xlabel("D^c↑* / M*²")
+    a1.set_ylabel("(z - z_c) / h_c")
+    a2.set_xlabel("D^c↓* / M*")
+    a2.set_ylabel("(z - z_c) / d")
+    for a in (a1, a2):
+        a.axhline(0, color="0.7", lw=0.8)
+    a1.legend(fontsize=6)
+    _write_csv(out_dir / "fig2.csv", ["s", "Ga", "Theta", "z", "z_minus_zc", "zeta_over_hc", "Dc_up_over_M2",
+                                      "Dc_down_over_M"], rows)
+    return _save(fig, out_dir, "fig2")
+
+
+def fig3b(out_dir: Path, theta_t: float | None = None) -> Path:
+    """Eq. (4) against Creyssels et al. 2009 (Q* vs Theta), with the aeolian classic laws converted to Q*.
+
+    Theta_t: given, or fitted to these data (one parameter, paper kappa, mu_b, c_M); the classic laws use
+    u*t from the same Theta_t and g = 9.81 m/s^2 (STANDARD_GRAVITY).
+    """
+    from demcouple.constants import STANDARD_GRAVITY as G
+
+    dat = load_creyssels()
+    tt = creyssels_theta_t(dat) if theta_t is None else theta_t
+    d, rp, rf = CREYSSELS["d"], CREYSSELS["rho_p"], CREYSSELS["rho_f"]
+    th = np.linspace(0.5 * dat["Shields"].min(), 1.1 * dat["Shields"].max(), 200)
+    u = laws.ustar_from_shields(th, rp, rf, G, d)
+    ut = float(laws.ustar_from_shields(tt, rp, rf, G, d))
+    to_star = lambda Q: laws.Qstar_from_mass(Q, rp, rf, G, d)  # noqa: E731
+    curves = {"Eq. (4)": laws.paper_rate(th, tt), "Bagnold 1941": to_star(laws.bagnold(u, rf, G, d)),
+              "Kawamura 1951": to_star(laws.kawamura(u, ut, rf, G)),
+              "Lettau & Lettau 1978": to_star(laws.lettau_lettau(u, ut, rf, G, d)),
+              "Durán 2011 / Kok 2012": to_star(laws.duran_kok(u, ut, rf, G))}
+    fig, ax = plt.subplots(figsize=(5, 4))
+    ax.errorbar(dat["Shields"], dat["Q_star"],
+                xerr=[dat["Shields"] - dat["Shields_lo"], dat["Shields_hi"] - dat["Shields"]],
+                yerr=[dat["Q_star"] - dat["Q_star_lo"], dat["Q_star_hi"] - dat["Q_star"]], fmt="ko",
+                label="Creyssels et al. 2009")
+    for k, (lab, y) in enumerate(curves.items()):
+        ax.plot(th, y, "-" if k == 0 else "--", lw=2 if k == 0 else 1, label=lab)
+    ax.set_xlabel("Θ")
+    ax.set_ylabel("Q*")
+    ax.set_title(f"s={rp / rf:.0f}, Θ_t={tt:.4f}", fontsize=9)
+    ax.legend(fontsize=7)
+    _write_csv(out_dir / "fig3b.csv", ["Theta", "u_star", *curves], zip(th, u, *curves.values()))
+    _write_csv(out_dir / "fig3b_data.csv", ["Shields", "Q_star", "Theta_t_used"],
+               [(a, b, tt) for a, b in zip(dat["Shields"], dat["Q_star"])])
+    return _save(fig, out_dir, "fig3b")
+
+
+def fig4(results, fit, out_dir: Path) -> Path:
+    """Collapse of simulations (and Creyssels data) on Eq. (4): Q*/sqrt(Theta_t) versus Theta - Theta_t."""
+    fig, ax = plt.subplots(figsize=(5, 4))
+    rows = []
+    for g in fit.groups:
+        rr = [r for r in results if _group_of(r, fit) is g]
+        tt = g.Theta_t.value
+        if not tt > 0:  # no usable threshold: nothing to rescale by
+            continue
+        x = np.array([r.Theta - tt for r in rr])
+        y = np.array([r.Q_star for r in rr]) / math.sqrt(tt)
+        ax.plot(x, y, "bs" if g.s < 10 else "bo", label=f"sim s={g.s:g}, Ga={g.Ga:g}")
+        rows += [("sim", g.s, g.Ga, tt, a, b) for a, b in zip(x, y)]
+    dat = load_creyssels()
+    tt_c = creyssels_theta_t(dat)
+    xc, yc = dat["Shields"] - tt_c, dat["Q_star"] / math.sqrt(tt_c)
+    ax.plot(xc, yc, "ro", mfc="none", label="Creyssels 2009")
+    rows += [("Creyssels2009", 2500 / 1.225, float("nan"), tt_c, a, b) for a, b in zip(xc, yc)]
+    xm = max([r.Theta for r in results] + [0.1]) * 1.1
+    xx = np.linspace(0, xm, 200)
+    ax.plot(xx, 2 / (KAPPA * laws.PAPER_MU_B) * xx * (1 + laws.PAPER_C_M * xx / laws.PAPER_MU_B), "k-", label="Eq. (4) (paper κ, μ_b, c_M)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlim(1e-3, xm)
+    ax.set_xlabel("Θ - Θ_t")
+    ax.set_ylabel("Q* / sqrt(Θ_t)")
+    ax.legend(fontsize=7)
+    _write_csv(out_dir / "fig4.csv", ["source", "s", "Ga", "Theta_t", "Theta_minus_Theta_t", "Q_star_over_sqrt_Theta_t"],
+               rows)
+    return _save(fig, out_dir, "fig4")
+
+
+def fig_s1(results, out_dir: Path) -> Path:
+    """(a) a_d = D^d*/M* versus M*; (b) D^d/D^c versus M*."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(8, 3.5))
+    rows = []
+    for key in sorted({(r.s, r.Ga) for r in results}):
+        rr = [r for r in results if (r.s, r.Ga) == key]
+        m = np.array([r.M_star for r in rr])
+        ad = np.array([r.D_d_star for r in rr]) / m
+        ratio = np.array([r.D_d_star / r.D_c_star if r.D_c_star else np.nan for r in rr])
+        a.plot(m, ad, "o", label=f"s={key[0]:g}, Ga={key[1]:g}")
+        b.plot(m, ratio, "o")
+        rows += [(key[0], key[1], r.Theta, x, y, z) for r, x, y, z in zip(rr, m, ad, ratio)]
+    a.set_xlabel("M*")
+    a.set_ylabel("a_d = D^d*/M*")
+    b.set_xlabel("M*")
+    b.set_ylabel("D^d / D^c")
+    a.legend(fontsize=7)
+    _write_csv(out_dir / "figS1.csv", ["s", "Ga", "Theta", "M_star", "a_d", "Dd_over_Dc"], rows)
+    return _save(fig, out_dir, "figS1")
+
+
+def fig_s2(results, fit, out_dir: Path) -> Path:
+    """(a) M* versus Theta - Theta_t with 1/mu_b = 1/0.63; (b) vx*_t/sqrt(Theta_t) versus s^(1/4) Ga, line 2/kappa."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(8, 3.5))
+    rows_a, rows_b = [], []
+    for g in fit.groups:
+        rr = [r for r in results if _group_of(r, fit) is g]
+        x = np.array([r.Theta - g.Theta_t.value for r in rr])
+        y = np.array([r.M_star for r in rr])
+        a.plot(x, y, "o", label=f"s={g.s:g}, Ga={g.Ga:g}")
+        rows_a += [("a", g.s, g.Ga, p, q) for p, q in zip(x, y)]
+        sg = g.s ** 0.25 * g.Ga
+        if not g.Theta_t.value > 0:
+            continue
+        v = g.vx_t.value / math.sqrt(g.Theta_t.value)
+        err = [[v - g.vx_t.ci_low / math.sqrt(g.Theta_t.value)], [g.vx_t.ci_high / math.sqrt(g.Theta_t.value) - v]]
+        b.errorbar([sg], [v], yerr=err, fmt="o")
+        rows_b.append(("b", g.s, g.Ga, sg, v))
+    xm = max([r.Theta - g.Theta_t.value for r in results for g in fit.groups] + [0.1])
+    xx = np.linspace(0, xm, 50)
+    a.plot(xx, xx / laws.PAPER_MU_B, "k-", label="μ_b = 0.63")
+    a.set_xlabel("Θ - Θ_t")
+    a.set_ylabel("M*")
+    a.legend(fontsize=7)
+    b.axhline(2 / KAPPA, color="k", label="2/κ")
+    b.set_xscale("log")
+    b.set_xlabel("s^(1/4) Ga")
+    b.set_ylabel("vx*_t / sqrt(Θ_t)")
+    b.legend(fontsize=7)
+    _write_csv(out_dir / "figS2.csv", ["panel", "s", "Ga", "x", "y"], rows_a + rows_b)
+    return _save(fig, out_dir, "figS2")
+
+
+def all_figures(results, profiles, fit, out_dir: Path) -> list[Path]:
+    """Every figure; returns the PNG paths."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return [fig1(results, fit, out_dir), fig2(results, profiles, fit, out_dir), fig3b(out_dir),
+            fig4(results, fit, out_dir), fig_s1(results, out_dir), fig_s2(results, fit, out_dir)]

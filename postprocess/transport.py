@@ -1,0 +1,230 @@
+"""Transport quantities of one steady run: z_r, Q, M, vx, D^c, D^d, D^c-up/down, z_c, h_c, energy balance.
+
+Owns: ``TransportResult``, ``bed_elevation``, ``dissipation_split``, ``transport_layer_thickness``,
+``momentum_balance``, ``analyze_samples``, ``analyze_run``. Definitions: Pähtz & Durán 2020, paper Eq. (2)
+and supplement (D^c, D^d integral forms; z_r). Internal units d = rho_p = g~ = 1, so
+Q* = Q/sqrt(s), M* = M, vx* = vx/sqrt(s), D* = D/sqrt(s). Imports no simulation code.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Callable, Iterable
+
+import numpy as np
+
+from .profiles import BinningRule, Profiles, ProfileAccumulator, make_edges
+
+__all__ = ["TransportResult", "bed_elevation", "dissipation_split", "transport_layer_thickness",
+           "momentum_balance", "block_sem", "analyze_samples", "analyze_run"]
+
+
+@dataclass(frozen=True)
+class TransportResult:
+    """Transport numbers of one run; ``*_err`` are standard errors of the time mean (block averaging).
+
+    Starred forms: Q* = Q/(rho_p d sqrt(s g~ d)), M* = M/(rho_p d), vx* = vx/sqrt(s g~ d),
+    D* = D/(rho_p g~ d sqrt(s g~ d)). ``D_c_star``/``D_d_star``: paper Eq. (2) definitions
+    (1/Delta) <sum F_(x v_z)>; ``D_c_star_S``/``D_d_star_S``: supplement integral forms -int Gamma^c_(xz) dz
+    and -int Gamma^d_(xz) dz + Q (a_z^q + g~ cos alpha)/2. ``balance_residual`` =
+    (Q* cos(alpha)/2 - D_c* - D_d*) / (Q* cos(alpha)/2). z_c = z_r + ``zc_offset`` (single-run rule; the
+    multi-run collapse of ``scaling.fit_zc_collapse`` gives the offset). ``mu_b`` = -P_zx(z_r)/P_zz(z_r).
+    """
+
+    s: float
+    Ga: float
+    Theta: float
+    slope_deg: float
+    area: float
+    n_samples: int
+    z_r: float
+    Q: float
+    M: float
+    vx: float
+    Q_star: float
+    Q_star_err: float
+    M_star: float
+    M_star_err: float
+    vx_star: float
+    vx_star_err: float
+    D_c_star: float
+    D_c_star_err: float
+    D_d_star: float
+    D_d_star_err: float
+    D_c_star_S: float
+    D_d_star_S: float
+    balance_residual: float
+    balance_residual_err: float
+    mu_b: float
+    z_c: float
+    h_c: float
+    D_c_up_star_zc: float
+    D_c_down_star_zc: float
+
+    def to_dict(self) -> dict:
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
+
+
+def block_sem(x: np.ndarray, n_blocks: int = 10) -> float:
+    """Standard error of the mean of a correlated series by averaging over ``n_blocks`` contiguous blocks."""
+    x = np.asarray(x, float)
+    nb = min(n_blocks, x.size)
+    if nb < 2:
+        return float("nan")
+    blocks = np.array([b.mean() for b in np.array_split(x, nb)])
+    return float(blocks.std(ddof=1) / math.sqrt(nb))
+
+
+def bed_elevation(prof: Profiles) -> float:
+    """z_r: the height of the maximum of P_zz d<v_x>/dz (supplement, "Bed surface elevation") [d].
+
+    d<v_x>/dz by centred differences on the centres of the non-empty boxes (``numpy.gradient``); z_r is the
+    centre of the box with the largest product, so its resolution is the box height (0.05 d in the bed).
+    """
+    ok = prof.count > 0
+    z, vx, pzz = prof.z[ok], prof.vel[ok, 0], prof.P[ok, 2, 2]
+    if z.size < 3:
+        return float("nan")
+    prod = pzz * np.gradient(vx, z)
+    return float(z[int(np.nanargmax(prod))])
+
+
+def dissipation_split(prof: Profiles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """D^c-up(z) and D^c-down(z) at the box edges (unstarred) [rho_p g~^1.5 d^1.5].
+
+    D^c-up(z) = (1/Delta)<sum_{z^i >= z} F^ci_(x v_z)>, D^c-down(z) = D^c - D^c-up(z) (paper, Fig. 2).
+
+    Returns
+    -------
+    edges : (n+1,), d_up : (n+1,), d_down : (n+1,)
+    """
+    per_box = prof.contact_power * prof.dz
+    d_up = np.concatenate([np.cumsum(per_box[::-1])[::-1], [0.0]])
+    return prof.edges, d_up, d_up[0] - d_up
+
+
+def transport_layer_thickness(prof: Profiles, z_c: float) -> float:
+    """h_c = int_{z_c} phi z dz / int_{z_c} phi dz - z_c (paper, caption of Fig. 2) [d]; box-wise, the box
+    holding z_c contributes its part above z_c with phi uniform in the box."""
+    lo = np.maximum(prof.edges[:-1], z_c)
+    w = np.clip(prof.edges[1:] - lo, 0.0, None)
+    zm = 0.5 * (lo + prof.edges[1:])
+    den = np.sum(prof.phi * w)
+    return float(np.sum(prof.phi * w * zm) / den - z_c) if den > 0 else float("nan")
+
+
+def momentum_balance(prof: Profiles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Integrated steady momentum balance dP_zi/dz = rho_p phi <a_i>: at the box edges, the contact +
+    kinetic stress P_zi interpolated from the boxes, and -int_z^top rho_p phi <a_i> dz'.
+
+    Returns
+    -------
+    z : (n-1,) interior edges [d];  P_zi : (n-1, 3);  load : (n-1, 3)  [rho_p g~ d]
+    """
+    rho_phi_a = prof.phi[:, None] * prof.acc  # rho_p = 1
+    per_box = rho_phi_a * prof.dz[:, None]
+    load = -np.cumsum(per_box[::-1], axis=0)[::-1]  # at lower edges: -int_{e_k}^{top}
+    Pz = prof.P[:, 2, :]
+    w = prof.dz[1:] / (prof.dz[1:] + prof.dz[:-1])
+    P_edge = w[:, None] * Pz[:-1] + (1 - w[:, None]) * Pz[1:]
+    return prof.edges[1:-1], P_edge, load[1:]
+
+
+def _interp_edges(edges: np.ndarray, values: np.ndarray, z: float) -> float:
+    return float(np.interp(z, edges, values))
+
+
+def analyze_samples(samples: Callable[[], Iterable], mass, radius, area: float, s: float, Ga: float = float("nan"),
+                    Theta: float = float("nan"), slope_deg: float = 0.0, rule: BinningRule = BinningRule(),
+                    zc_offset: float = 0.0, n_blocks: int = 10) -> tuple[Profiles, TransportResult]:
+    """Profiles and transport numbers from samples of a steady run.
+
+    Parameters
+    ----------
+    samples : callable
+        Returns a fresh iterable of samples (``reader.Snapshot`` fields) each time; it is called twice.
+    mass, radius : ndarray, shape (n_particles,)
+        [rho_p d^3], [d].
+    area : float
+        Bed area Delta [d^2].
+    s, Ga, Theta, slope_deg : float
+        Scene numbers (for the starred forms, gravity and the slope).
+    rule : BinningRule
+        Box rule of the profiles.
+    zc_offset : float
+        z_c - z_r [d] for D^c-up/down(z_c) and h_c.
+    """
+    mass = np.asarray(mass, float)
+    radius = np.asarray(radius, float)
+    alpha = math.radians(slope_deg)
+    gravity = np.array([s / (s - 1.0) * math.sin(alpha), 0.0, -math.cos(alpha)])
+    # pass 1: heights (kept for M), edges
+    zs = np.array([np.asarray(smp.position)[:, 2] for smp in samples()])
+    n_s = zs.shape[0]
+    if n_s == 0:
+        raise ValueError("no samples to analyse")
+    vol = 4.0 / 3.0 * np.pi * radius ** 3
+    edges = make_edges(zs.ravel(), np.tile(vol, n_s), area, n_s, rule)
+    # pass 2: profiles and per-sample sums
+    acc = ProfileAccumulator(edges, area, mass, radius, gravity)
+    Q_t, Dc_t, Dd_t = np.zeros(n_s), np.zeros(n_s), np.zeros(n_s)
+    for k, smp in enumerate(samples()):
+        v = np.asarray(smp.velocity, float)
+        fc = np.asarray(smp.contact_force, float)
+        fd = np.asarray(smp.fluid_force, float)
+        acc.add(smp.position, v, fc, fd, smp.pair_i, smp.pair_j, smp.pair_force, smp.pair_branch)
+        Q_t[k] = np.sum(mass * v[:, 0]) / area
+        Dc_t[k] = np.sum(0.5 * (fc[:, 0] * v[:, 2] + fc[:, 2] * v[:, 0])) / area
+        Dd_t[k] = np.sum(0.5 * (fd[:, 0] * v[:, 2] + fd[:, 2] * v[:, 0])) / area
+    prof = acc.result()
+    z_r = bed_elevation(prof)
+    M_t = np.sum(np.where(zs >= z_r, mass[None, :], 0.0), axis=1) / area
+    rs = math.sqrt(s)
+    Q, M, Dc, Dd = Q_t.mean(), M_t.mean(), Dc_t.mean(), Dd_t.mean()
+    vx = Q / M if M > 0 else float("nan")
+    # error of vx = Q/M from the per-block ratio
+    vx_err = float("nan")
+    if M > 0 and n_s >= 2:
+        nb = min(n_blocks, n_s)
+        qb = np.array([b.mean() for b in np.array_split(Q_t, nb)])
+        mb = np.array([b.mean() for b in np.array_split(M_t, nb)])
+        lin = (qb - vx * mb) / M  # delta method on the block means
+        vx_err = float(lin.std(ddof=1) / math.sqrt(nb))
+    half = 0.5 * Q_t * math.cos(alpha)
+    res_t = half - Dc_t - Dd_t
+    half_mean = half.mean()
+    residual = float(res_t.mean() / half_mean) if half_mean != 0 else float("nan")
+    residual_err = block_sem(res_t, n_blocks) / abs(half_mean) if half_mean != 0 else float("nan")
+    # supplement forms
+    sym = lambda T: 0.5 * (T[:, 0, 2] + T[:, 2, 0])  # noqa: E731
+    Dc_S = float(-np.sum(sym(prof.gamma_c) * prof.dz))
+    Dd_S = float(-np.sum(sym(prof.gamma_d) * prof.dz)
+                 + 0.5 * np.sum(prof.phi * prof.vel[:, 0] * (prof.acc[:, 2] + math.cos(alpha)) * prof.dz))
+    # mu_b at z_r
+    Pzx = np.interp(z_r, prof.z, prof.P[:, 2, 0])
+    Pzz = np.interp(z_r, prof.z, prof.P[:, 2, 2])
+    mu_b = float(-Pzx / Pzz) if Pzz != 0 else float("nan")
+    z_c = z_r + zc_offset
+    e, d_up, d_down = dissipation_split(prof)
+    result = TransportResult(
+        s=s, Ga=Ga, Theta=Theta, slope_deg=slope_deg, area=area, n_samples=n_s, z_r=z_r, Q=float(Q), M=float(M),
+        vx=float(vx), Q_star=float(Q / rs), Q_star_err=block_sem(Q_t, n_blocks) / rs, M_star=float(M),
+        M_star_err=block_sem(M_t, n_blocks), vx_star=float(vx / rs), vx_star_err=vx_err / rs,
+        D_c_star=float(Dc / rs), D_c_star_err=block_sem(Dc_t, n_blocks) / rs, D_d_star=float(Dd / rs),
+        D_d_star_err=block_sem(Dd_t, n_blocks) / rs, D_c_star_S=Dc_S / rs, D_d_star_S=Dd_S / rs,
+        balance_residual=residual, balance_residual_err=float(residual_err), mu_b=mu_b, z_c=float(z_c),
+        h_c=transport_layer_thickness(prof, z_c), D_c_up_star_zc=_interp_edges(e, d_up, z_c) / rs,
+        D_c_down_star_zc=_interp_edges(e, d_down, z_c) / rs)
+    return prof, result
+
+
+def analyze_run(run, start: int | None = None, stop: int | None = None, stride: int = 1,
+                rule: BinningRule = BinningRule(), zc_offset: float = 0.0) -> tuple[Profiles, TransportResult]:
+    """``analyze_samples`` on a ``reader.RunData`` (snapshots from ``run.steady_start()`` unless ``start``)."""
+    first = run.steady_start() if start is None else start
+
+    def samples():
+        return run.snapshots(first, stop, stride)
+
+    return analyze_samples(samples, run.mass, run.radius, run.area, run.s, run.Ga, run.Theta, run.slope_deg,
+                           rule=rule, zc_offset=zc_offset)
