@@ -38,7 +38,7 @@ def run_commands(out: Path, python: str) -> list[list[str]]:
     for th in THETAS:
         cmds.append([exe, "run", SCENE, "--out", str(out / f"theta_{th:g}"), "--set", f"physics.Theta={th:g}",
                      "--set", f"run.duration={DURATION:g}", "--set", f"domain.length={DOMAIN_LENGTH:g}",
-                     "--set", f"run.snapshot_every={SNAPSHOT_EVERY:g}"])
+                     "--set", f"run.snapshot_interval={SNAPSHOT_EVERY:g}"])
     return cmds
 
 
