@@ -1,0 +1,541 @@
+"""OpenFOAM (Debian's v1912) as the fluid of the column: ``OpenFOAMFluid``, a ``FluidBackend`` driven through files.
+
+The only module that imports PyFoam. Design (docs/openfoam.md; ../shared/reference/openfoam_notes.md §9):
+
+- ``simpleFoam`` with SIMPLEC solves the steady streamwise momentum balance once per Picard iteration,
+  restarting from the latest time directory and stopping itself on the Ux residual (``runTimeControl``).
+- Closure ``"duran"`` (default): the Durán mixing length (Eq. S3, R_c, κ) and the (1 − φ) factor are folded
+  into a frozen eddy viscosity computed here from the current profile (kOmega with ``turbulence off`` and
+  ω = 1, so nut = k). The face viscosity is taken from the owner cell (``Gauss upwind faceDir``), so every
+  face viscosity is set exactly.
+- Mesh: one control volume per velocity node of demcouple's grid (the dual of its cells: faces 0, the cell
+  centres c_1 … c_{n−1} and z_top), so OpenFOAM's unknowns are exactly the face velocities u_1 … u_n of
+  ``FluidProfile`` and, with the viscosities and lumped drag written accordingly, OpenFOAM solves the same
+  discrete equations as ``demcouple.fluid.mixing_length`` (the built-in solver).
+- Drag and sources are per-cell *fields* (no per-cell fvOptions entries, no cellZones): the implicit part
+  B u through the porosity model ``solidification`` (D(T) = T with T = ``dragCoeff``), the explicit part
+  (the measured f_k − B_k u_k^prev, and the top stress τ/Δz in the top control volume) through one
+  ``acousticDampingSource`` with a reference-velocity field ``dragURef`` (loaded by ``readFields``).
+  At convergence the source equals f_k exactly.
+- Closure ``"smagorinsky"``: OpenFOAM's own LES Smagorinsky + van Driest delta (clear-water comparisons only;
+  it has no (1 − φ) factor and its wall distance is taken from z = 0).
+
+Only the entries in ``EDITED_ENTRIES`` are edited (PyFoam ``ParsedParameterFile``); per-cell fields are
+written by ``exchange_format`` (a PyFoam round trip costs 20–80 ms per field, measured in docs/openfoam.md).
+"""
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+
+from demcouple.constants import KAPPA, MIXING_LENGTH_RC
+from demcouple.coupling import exchange_format as xf
+from demcouple.coupling.backends import FluidProfile
+
+logger = logging.getLogger(__name__)
+
+TEMPLATE_DIR = Path(__file__).resolve().parents[2] / "case_template"
+NOT_FOUND_MESSAGE = ("OpenFOAM not found: install Debian's package `openfoam` (apt-get install openfoam) and set "
+                     "WM_PROJECT_DIR=/usr/share/openfoam")
+KNOWN_SHARE_DIRS = ("/usr/share/openfoam", "/usr/lib/openfoam", "/opt/openfoam")
+LOG_TAIL_LINES = 20
+NU_OF_FRACTION = 0.05       # [-] laminar nu of the frozen closure, as a fraction of nu (keeps k >= 0)
+SOURCE_FREQUENCY = 1e-6     # [sqrt(g~/d)] coefficient c of the explicit-source option (template's fvOptions)
+FACE_DIRECTION = "faceDir"   # surfaceScalarField +1: face viscosity from the owner cell (template 0.orig/)
+U_RELAXATION = {"duran": 0.9999, "smagorinsky": 0.999}
+
+# The one table of the case entries demcouple edits (file, key path, why). Everything else is the template's.
+EDITED_ENTRIES = (
+    ("system/blockMeshDict", "lx", "streamwise length [d] (1 for the column)"),
+    ("system/blockMeshDict", "lz", "column height z_top [d]"),
+    ("system/blockMeshDict", "nx", "streamwise cells (1 for the column)"),
+    ("system/blockMeshDict", "nz", "control volumes = velocity nodes (then the points are replaced)"),
+    ("system/blockMeshDict", "grading", "1 (the z coordinates are replaced after blockMesh)"),
+    ("system/controlDict", "endTime", "latest time + max_iterations, before every run"),
+    ("system/controlDict", "writeInterval", "max_iterations (one write per run)"),
+    ("system/controlDict", "functions/converged/conditions/c1/value", "residual: Ux residual to stop at"),
+    ("constant/transportProperties", "nu", "nu (smagorinsky) or the laminar part nu_OF of the frozen closure"),
+    ("constant/turbulenceProperties", "simulationType", "RAS (frozen duran closure) or LES (smagorinsky)"),
+    ("system/fvSchemes", "laplacianSchemes/default", "owner-cell face viscosity (duran) or linear (LES)"),
+    ("system/fvSolution", "relaxationFactors/equations/U", "SIMPLEC U relaxation of the closure"),
+)
+
+
+class OpenFOAMNotFoundError(RuntimeError):
+    """OpenFOAM's applications or its share folder (WM_PROJECT_DIR) are missing."""
+
+
+class OpenFOAMSolverError(RuntimeError):
+    """An OpenFOAM application failed, diverged or timed out; ``log_tail`` holds the last lines of its log."""
+
+    def __init__(self, message: str, log_tail: str = "", log_path: Path | None = None):
+        super().__init__(message + ("\n--- last lines of the log ---\n" + log_tail if log_tail else ""))
+        self.log_tail = log_tail
+        self.log_path = log_path
+
+
+class OpenFOAMTimeoutError(OpenFOAMSolverError):
+    """A solver call exceeded ``fluid.openfoam.timeout_s``."""
+
+
+# ----------------------------------------------------------------------------------------- environment
+def _share_dir_candidates():
+    try:
+        out = subprocess.run(["dpkg", "-L", "openfoam"], capture_output=True, text=True, timeout=10).stdout
+        for line in out.splitlines():
+            if line.endswith("/etc/controlDict"):
+                yield str(Path(line).parent.parent)
+    except (OSError, subprocess.SubprocessError):
+        pass
+    for base in KNOWN_SHARE_DIRS:
+        p = Path(base)
+        yield str(p)
+        if p.is_dir():
+            yield from (str(q) for q in sorted(p.glob("openfoam*")))
+
+
+def find_openfoam(env: dict | None = None) -> dict:
+    """Environment for OpenFOAM's applications: ``env`` (default os.environ) with WM_PROJECT_DIR set.
+
+    WM_PROJECT_DIR is kept when it holds ``etc/controlDict``; otherwise it is found with ``dpkg -L openfoam``
+    or in the known install folders. Raises OpenFOAMNotFoundError when simpleFoam/blockMesh are not on PATH or
+    no share folder exists.
+    """
+    env = dict(os.environ if env is None else env)
+    path = env.get("PATH", "")
+    for app in ("simpleFoam", "blockMesh"):
+        if shutil.which(app, path=path) is None:
+            raise OpenFOAMNotFoundError(NOT_FOUND_MESSAGE + f" ({app} is not on PATH)")
+    current = env.get("WM_PROJECT_DIR")
+    if current and (Path(current) / "etc" / "controlDict").is_file():
+        return env
+    for cand in _share_dir_candidates():
+        if (Path(cand) / "etc" / "controlDict").is_file():
+            env["WM_PROJECT_DIR"] = cand
+            return env
+    raise OpenFOAMNotFoundError(NOT_FOUND_MESSAGE + " (no folder with etc/controlDict found)")
+
+
+# ------------------------------------------------------------------------------------------ geometry
+def control_volume_faces(faces: np.ndarray) -> np.ndarray:
+    """Faces (n + 1,) [d] of the OpenFOAM control volumes of the velocity nodes z_1 … z_n of ``faces``.
+
+    Node j (1 <= j < n) owns [c_{j−1}, c_j] (c = cell centres), node 1 is extended down to the wall and node n
+    owns [c_{n−1}, z_n]: so the list is (0, c_1, …, c_{n−1}, z_n).
+    """
+    faces = np.asarray(faces, dtype=np.float64)
+    c = 0.5 * (faces[1:] + faces[:-1])
+    return np.concatenate([[0.0], c[1:], [faces[-1]]])
+
+
+def resample_faces(faces: np.ndarray, n_cells: int) -> np.ndarray:
+    """The same grid shape with exactly ``n_cells`` cells: z as a piecewise-linear function of the index."""
+    faces = np.asarray(faces, dtype=np.float64)
+    n_old = faces.shape[0] - 1
+    if n_cells == n_old:
+        return faces.copy()
+    s = np.linspace(0.0, n_old, int(n_cells) + 1)
+    out = np.interp(s, np.arange(n_old + 1), faces)
+    out[0], out[-1] = 0.0, faces[-1]
+    return out
+
+
+# ------------------------------------------------------------------------------------------- backend
+class OpenFOAMFluid:
+    """The fluid column solved by OpenFOAM (a ``FluidBackend``); the case lives in ``RUN_DIR/CFD/``.
+
+    ``OpenFOAMFluid(scene, run_dir)`` reads ρf, ν, τ from ``scene.physics``, the grid from ``scene.fluid``
+    (resampled to ``fluid.openfoam.n_cells`` cells) and the options from ``scene.fluid.openfoam``;
+    ``OpenFOAMFluid.from_parameters`` builds one without a Scene. An existing ``RUN_DIR/CFD`` with a mesh is
+    reused (resume); otherwise ``case_template/`` is copied there and meshed.
+    """
+
+    def __init__(self, scene, run_dir):
+        from demcouple.coupling.backends import _scene_grid
+
+        opts = scene.fluid.openfoam
+        if int(getattr(opts, "dims", 1)) != 1:
+            raise NotImplementedError("fluid.openfoam.dims = 2 is not implemented yet (docs/openfoam.md)")
+        faces = resample_faces(_scene_grid(scene), int(opts.n_cells))
+        self._init(float(scene.physics.rho_f), float(scene.physics.nu), float(scene.physics.tau), faces,
+                   Path(run_dir), closure=str(opts.closure), max_iterations=int(opts.max_iterations),
+                   residual=float(opts.residual), timeout_s=float(opts.timeout_s),
+                   keep_time_dirs=bool(opts.keep_time_dirs),
+                   picard_max=int(getattr(opts, "picard_max", 30)),
+                   picard_tolerance=float(getattr(opts, "picard_tolerance", 1e-7)),
+                   kappa=float(scene.fluid.kappa), R_c=float(scene.fluid.R_c))
+
+    @classmethod
+    def from_parameters(cls, rho_f: float, nu: float, tau: float, faces, run_dir, *, closure: str = "duran",
+                        max_iterations: int = 2000, residual: float = 1e-9, timeout_s: float = 120.0,
+                        keep_time_dirs: bool = False, picard_max: int = 30, picard_tolerance: float = 1e-7,
+                        kappa: float = KAPPA, R_c: float = MIXING_LENGTH_RC,
+                        template: Path | None = None) -> "OpenFOAMFluid":
+        """Backend for ρf [ρp], ν [sqrt(g~ d³)], τ [ρp g~ d] on ``faces`` (n + 1,) [d]; case in run_dir/CFD.
+
+        max_iterations: SIMPLE iterations per OpenFOAM run; residual: Ux residual that ends a run;
+        picard_max, picard_tolerance: Picard iterations (OpenFOAM runs) per ``solve`` and their stopping
+        criterion max|Δu| < picard_tolerance u*; timeout_s [s wall clock] per ``solve``.
+        """
+        self = cls.__new__(cls)
+        self._init(float(rho_f), float(nu), float(tau), np.asarray(faces, dtype=np.float64), Path(run_dir),
+                   closure=closure, max_iterations=max_iterations, residual=residual, timeout_s=timeout_s,
+                   keep_time_dirs=keep_time_dirs, picard_max=picard_max, picard_tolerance=picard_tolerance,
+                   kappa=kappa, R_c=R_c, template=template)
+        return self
+
+    # ------------------------------------------------------------------------------------ set-up
+    def _init(self, rho_f, nu, tau, faces, run_dir, *, closure, max_iterations, residual, timeout_s,
+              keep_time_dirs, picard_max, picard_tolerance, kappa, R_c, template=None):
+        if closure not in ("duran", "smagorinsky"):
+            raise ValueError(f"closure must be 'duran' or 'smagorinsky', got {closure!r}")
+        if faces.ndim != 1 or faces.shape[0] < 3 or faces[0] != 0.0 or np.any(np.diff(faces) <= 0.0):
+            raise ValueError("faces must increase strictly from faces[0] = 0 and hold at least 2 cells")
+        self.env = find_openfoam()
+        self.z_faces = faces
+        self.n_cells = faces.shape[0] - 1
+        self.rho_f, self.nu, self.tau = rho_f, nu, tau
+        self.u_star = float(np.sqrt(abs(tau) / rho_f)) or 1.0
+        self.closure = closure
+        self.max_iterations, self.residual, self.timeout_s = int(max_iterations), float(residual), float(timeout_s)
+        self.keep_time_dirs = bool(keep_time_dirs)
+        self.picard_max, self.picard_tolerance = int(picard_max), float(picard_tolerance)
+        self.kappa, self.R_c = float(kappa), float(R_c)
+        self.case_dir = Path(run_dir) / "CFD"
+        self.cv_faces = control_volume_faces(faces)
+        self.cv_centres = 0.5 * (self.cv_faces[1:] + self.cv_faces[:-1])
+        self.cv_volumes = np.diff(self.cv_faces)
+        self.nu_of = nu if closure == "smagorinsky" else NU_OF_FRACTION * nu
+        self.calls = 0
+        self.runs = 0
+        self.timings: dict[str, float] = {"write": 0.0, "solver": 0.0, "read": 0.0, "edit": 0.0}
+        self.last_u: np.ndarray | None = None      # (n + 1,) node velocities of the last solve
+        self._u_case_stale = True                   # the case's U must be (re)written from last_u
+        self._column = None
+        self._control = None
+        if (self.case_dir / "constant" / "polyMesh" / "points").is_file():
+            logger.info("reusing the OpenFOAM case %s", self.case_dir)
+        else:
+            self._create_case(Path(template) if template else TEMPLATE_DIR)
+
+    def _parsed(self, rel: str):
+        from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
+
+        return ParsedParameterFile(str(self.case_dir / rel))
+
+    def _edit(self, rel: str, assignments: dict) -> None:
+        t0 = time.perf_counter()
+        f = self._parsed(rel)
+        for key, value in assignments.items():
+            node = f
+            *parents, last = key.split("/")
+            for p in parents:
+                node = node[p]
+            node[last] = value
+        f.writeFile()
+        self.timings["edit"] += time.perf_counter() - t0
+
+    def _create_case(self, template: Path) -> None:
+        if not (template / "system" / "controlDict").is_file():
+            raise FileNotFoundError(f"OpenFOAM case template not found at {template}")
+        if self.case_dir.exists():
+            shutil.rmtree(self.case_dir)
+        self.case_dir.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copytree(template, self.case_dir, ignore=_generated)
+        shutil.copytree(self.case_dir / "0.orig", self.case_dir / "0")
+        (self.case_dir / "case.foam").touch()  # for ParaView / pyvista.OpenFOAMReader
+        n = self.n_cells
+        self._edit("system/blockMeshDict", {"lx": 1, "lz": float(self.z_faces[-1]), "nx": 1, "nz": n,
+                                            "grading": 1})
+        duran = self.closure == "duran"
+        self._edit("constant/transportProperties", {"nu": self.nu_of})
+        self._edit("constant/turbulenceProperties", {"simulationType": "RAS" if duran else "LES"})
+        self._edit("system/fvSchemes", {"laplacianSchemes/default":
+                                        "Gauss upwind faceDir corrected" if duran else "Gauss linear corrected"})
+        self._edit("system/fvSolution", {"relaxationFactors/equations/U": U_RELAXATION[self.closure]})
+        self._edit("system/controlDict", {"writeInterval": self.max_iterations,
+                                          "functions/converged/conditions/c1/value": self.residual})
+        self._run("blockMesh")
+        self._replace_points()
+        wall = "{ type calculated; value uniform 0; }" if duran else \
+            "{ type nutLowReWallFunction; value uniform 0; }"
+        xf.write_field(self.case_dir / "0", xf.FIELD_VISCOSITY, np.zeros(n),
+                       {"bottom": wall, "top": "{ type zeroGradient; }"})
+        for name in (xf.FIELD_DRAG_COEFFICIENT, xf.FIELD_DRAG_SOURCE):  # written per call
+            (self.case_dir / "0" / name).unlink(missing_ok=True)
+
+    def _replace_points(self) -> None:
+        """Move blockMesh's uniform z levels onto the control-volume faces (exact, ``repr`` digits)."""
+        path = self.case_dir / "constant" / "polyMesh" / "points"
+        text = path.read_text()
+        start = text.index("(", text.index("\n", text.index("}")) + 1)
+        head, body = text[:start], text[start:]
+        stop = body.rindex(")")
+        pts = np.array(body[1:stop].replace("(", " ").replace(")", " ").split(), dtype=np.float64).reshape(-1, 3)
+        level = np.rint(pts[:, 2] / self.z_faces[-1] * self.n_cells).astype(int)
+        if np.abs(level * self.z_faces[-1] / self.n_cells - pts[:, 2]).max() > 1e-6 * self.z_faces[-1]:
+            raise OpenFOAMSolverError("blockMesh points are not on uniform z levels")
+        pts[:, 2] = self.cv_faces[level]
+        rows = "\n".join(f"({a!r} {b!r} {c!r})" for a, b, c in pts.tolist())
+        xf.atomic_write_text(path, head + "(\n" + rows + "\n)" + body[stop + 1:])
+
+    # -------------------------------------------------------------------------------- running
+    def _run(self, app: str, deadline: float | None = None) -> Path:
+        log = self.case_dir / f"log.{app}"
+        timeout = None if deadline is None else max(deadline - time.monotonic(), 1.0)
+        env = dict(self.env, PWD=str(self.case_dir))
+        t0 = time.perf_counter()
+        try:
+            with open(log, "w") as fh:
+                proc = subprocess.run([app], cwd=self.case_dir, env=env, stdout=fh, stderr=subprocess.STDOUT,
+                                      timeout=timeout)
+        except subprocess.TimeoutExpired:
+            raise OpenFOAMTimeoutError(f"{app} exceeded the time-out of {self.timeout_s:g} s per call "
+                                       f"(fluid.openfoam.timeout_s) in {self.case_dir}", _tail(log), log) from None
+        except FileNotFoundError:
+            raise OpenFOAMNotFoundError(NOT_FOUND_MESSAGE + f" ({app} is not on PATH)") from None
+        finally:
+            if app == "simpleFoam":
+                self.timings["solver"] += time.perf_counter() - t0
+        text = log.read_text(errors="replace")
+        if proc.returncode != 0 or "FOAM FATAL" in text or "FOAM exiting" in text:
+            raise OpenFOAMSolverError(f"{app} failed (exit status {proc.returncode}) in {self.case_dir}",
+                                      _tail(log), log)
+        return log
+
+    def _latest(self) -> tuple[float, Path]:
+        times = xf.time_directories(self.case_dir)
+        if not times:
+            raise OpenFOAMSolverError(f"no time directory in {self.case_dir}")
+        return times[-1]
+
+    # -------------------------------------------------------------------------------- physics
+    def _lumped(self, f, B):
+        """Per node j = 1..n: W_j = Σ ½Δz B, F_j = Σ ½Δz f over the cells beside it (built-in's lumping)."""
+        h = np.diff(self.z_faces)
+        W = 0.5 * h * B
+        F = 0.5 * h * f
+        W_n = W.copy()
+        F_n = F.copy()
+        W_n[:-1] += W[1:]
+        F_n[:-1] += F[1:]
+        return W_n, F_n
+
+    def _frozen_viscosity(self, u, one_minus_phi, f, B, u_prev):
+        """Cell values k = nut_OF (n,) and the wall value for the frozen closure, from the nodes u (n + 1,)."""
+        from demcouple.fluid.mixing_length import (integrate_mixing_length, stress_from_balance,
+                                                   velocity_gradient)
+
+        faces = self.z_faces
+        n = self.n_cells
+        l_m = np.empty(n + 1)
+        integrate_mixing_length(faces, u, self.nu, self.kappa, self.R_c, l_m)
+        tau_c = np.empty(n)
+        stress_from_balance(faces, f, B, u, u_prev, self.tau, tau_c)
+        lc = 0.5 * (l_m[1:] + l_m[:-1])
+        m = self.rho_f * one_minus_phi
+        g = np.array([velocity_gradient(t, a, b) for t, a, b in zip(tau_c, m * lc * lc, m * self.nu)])
+        gamma = one_minus_phi * (self.nu + lc * lc * np.abs(g))     # Γ_k of demcouple cell k (kinematic)
+        dz = np.diff(faces)
+        dc = np.diff(self.cv_centres)                               # OpenFOAM centre distances, faces 1..n-1
+        cell = np.empty(n)
+        cell[:-1] = gamma[1:] * dc / dz[1:]                         # owner of OF face J is cell J - 1
+        cell[-1] = cell[-2]
+        wall = gamma[0] * self.cv_centres[0] / dz[0]
+        low = min(cell.min(), wall)
+        if low < 1.5 * self.nu_of:                                  # keep k > 0 (kOmega bounds k)
+            self.nu_of = float(0.5 * low)
+            self._edit("constant/transportProperties", {"nu": self.nu_of})
+        return cell - self.nu_of, float(wall - self.nu_of)
+
+    def solve(self, phi, drag_force_density, drag_coefficient_density) -> FluidProfile:
+        """Steady profile for per-cell φ [-], f_x [ρp g~] and B [ρp sqrt(g~/d)], each (n_cells,).
+
+        Runs simpleFoam once per Picard iteration (restarting from the latest time) until the node velocities
+        change by less than picard_tolerance u*. Raises OpenFOAMSolverError (or OpenFOAMTimeoutError) with the
+        last lines of the log; the backend's own state (``last_u``) is then unchanged.
+        """
+        from demcouple.fluid.mixing_length import (PHI_FLOOR, MixingLengthColumn, integrate_mixing_length,
+                                                   stress_from_balance)
+
+        n = self.n_cells
+        phi = _cell(phi, n, "phi")
+        f = _cell(drag_force_density, n, "drag_force_density")
+        B = _cell(drag_coefficient_density, n, "drag_coefficient_density")
+        if np.any(B < 0.0):
+            raise ValueError("drag_coefficient_density must be >= 0")
+        deadline = time.monotonic() + self.timeout_s
+        one_minus_phi = np.maximum(1.0 - phi, PHI_FLOOR)
+        u_prev = self.last_u.copy() if self.last_u is not None else np.zeros(n + 1)
+        if self.last_u is not None:
+            u = self.last_u.copy()
+        else:
+            if self._column is None:
+                self._column = MixingLengthColumn(self.z_faces, self.rho_f, self.nu, self.tau, self.kappa,
+                                                  self.R_c)
+            u = self._column.cold_start(phi, f) if self.closure == "duran" else np.zeros(n + 1)
+        W, F = self._lumped(f, B)
+        V = self.cv_volumes
+        S = (W * u_prev[1:] - F) / (self.rho_f * V)
+        S[-1] += self.tau / (self.rho_f * V[-1])
+        drag = W / (self.rho_f * V)
+        change = np.inf
+        picard = 0
+        iterations = 0
+        for picard in range(1, self.picard_max + 1):
+            t0 = time.perf_counter()
+            t_latest, tdir = self._latest()
+            u_cells = u[1:] if self.closure == "duran" else self._case_u(tdir)
+            if self._u_case_stale:
+                self._write_u(tdir, u[1:] if self.closure == "duran" or self.last_u is not None
+                              else np.zeros(n))
+                u_cells = self._case_u(tdir)
+            if not (tdir / FACE_DIRECTION).exists():  # readFields loads it from the start time
+                shutil.copy2(self.case_dir / "0.orig" / FACE_DIRECTION, tdir / FACE_DIRECTION)
+            side = {"bottom": "{ type zeroGradient; }", "top": "{ type zeroGradient; }"}
+            xf.write_field(tdir, xf.FIELD_DRAG_COEFFICIENT, drag, side)
+            src = np.zeros((n, 3))
+            src[:, 0] = S / SOURCE_FREQUENCY + u_cells
+            xf.write_field(tdir, xf.FIELD_DRAG_SOURCE, src, side)
+            xf.write_field(tdir, xf.FIELD_PHI, self._node_phi(phi), side)
+            if self.closure == "duran":
+                k_cells, k_wall = self._frozen_viscosity(u, one_minus_phi, f, B, u_prev)
+                xf.write_field(tdir, xf.FIELD_FROZEN_VISCOSITY, k_cells,
+                               {"bottom": f"{{ type fixedValue; value uniform {k_wall!r}; }}",
+                                "top": "{ type zeroGradient; }"})
+            self.timings["write"] += time.perf_counter() - t0
+            self._set_end_time(t_latest + self.max_iterations)
+            xf.write_step_marker(self.case_dir, self.calls, tdir.name, "inputs", picard=picard)
+            log = self._run("simpleFoam", deadline)
+            self.runs += 1
+            t0 = time.perf_counter()
+            t_new, new_dir = self._latest()
+            if t_new <= t_latest:
+                raise OpenFOAMSolverError("simpleFoam wrote no new time directory", _tail(log), log)
+            try:
+                u_of = xf.read_internal_field(new_dir / xf.FIELD_VELOCITY, n)[:, 0]
+            except ValueError as exc:
+                raise OpenFOAMSolverError(f"simpleFoam diverged: {exc}", _tail(log), log) from None
+            self.timings["read"] += time.perf_counter() - t0
+            iterations += int(round(t_new - t_latest))
+            if not self.keep_time_dirs:
+                for t, p in xf.time_directories(self.case_dir):
+                    if t < t_new:
+                        shutil.rmtree(p, ignore_errors=True)
+            self._u_case_stale = False
+            u_new = np.concatenate([[0.0], u_of]) if self.closure == "duran" else self._nodes_from_cells(u_of)
+            change = float(np.abs(u_new - u).max()) / self.u_star
+            u = u_new
+            xf.write_step_marker(self.case_dir, self.calls, new_dir.name, "solved", picard=picard,
+                                 change=change)
+            if change < self.picard_tolerance:
+                break
+            if time.monotonic() > deadline:
+                raise OpenFOAMTimeoutError(f"OpenFOAM column not converged within timeout_s = {self.timeout_s:g} s"
+                                           f" (Picard change {change:.2e} u*)", _tail(log), log)
+        else:
+            logger.warning("OpenFOAM column: %d Picard iterations, last change %.2e u* > %.1e", picard, change,
+                           self.picard_tolerance)
+        _, tdir = self._latest()
+        xf.write_field(tdir, xf.FIELD_PHI, self._node_phi(phi),
+                       {"bottom": "{ type zeroGradient; }", "top": "{ type zeroGradient; }"})
+        l_m = np.empty(n + 1)
+        integrate_mixing_length(self.z_faces, u, self.nu, self.kappa, self.R_c, l_m)
+        tau_f = np.empty(n)
+        stress_from_balance(self.z_faces, f, B, u, u_prev, self.tau, tau_f)
+        self.last_u = u.copy()
+        self.calls += 1
+        self.last_picard = picard
+        return FluidProfile(z=self.z_faces.copy(), u=u, l_m=l_m, tau_f=tau_f, phi=phi.copy(),
+                            iterations=iterations, residual=change)
+
+    def _node_phi(self, phi):
+        """φ of each control volume (node): the volume-weighted mean of the cell halves it covers."""
+        h = np.diff(self.z_faces)
+        vol = 0.5 * h * phi
+        out = vol.copy()
+        out[:-1] += vol[1:]
+        out[0] += 0.5 * h[0] * phi[0]   # node 1's volume reaches down to the wall
+        return out / self.cv_volumes
+
+    def _nodes_from_cells(self, u_cells):
+        """LES: node velocities by linear interpolation of the control-volume centre values (u = 0 at z = 0)."""
+        z = np.concatenate([[0.0], self.cv_centres])
+        uu = np.concatenate([[0.0], u_cells])
+        out = np.interp(self.z_faces, z, uu)
+        slope = (uu[-1] - uu[-2]) / (z[-1] - z[-2])
+        out[-1] = uu[-1] + slope * (self.z_faces[-1] - z[-1])
+        return out
+
+    def _case_u(self, tdir):
+        p = tdir / xf.FIELD_VELOCITY
+        return xf.read_internal_field(p, self.n_cells)[:, 0]
+
+    def _write_u(self, tdir, u_cells):
+        vals = np.zeros((self.n_cells, 3))
+        vals[:, 0] = u_cells
+        xf.write_field(tdir, xf.FIELD_VELOCITY, vals, {"bottom": "{ type noSlip; }", "top": "{ type zeroGradient; }"})
+
+    def _set_end_time(self, end_time: float) -> None:
+        """endTime of system/controlDict (PyFoam; the parsed file is kept and rewritten, ~5 ms)."""
+        t0 = time.perf_counter()
+        if self._control is None:
+            self._control = self._parsed("system/controlDict")
+        self._control["endTime"] = int(round(end_time))
+        self._control.writeFile()
+        self.timings["edit"] += time.perf_counter() - t0
+
+    # ------------------------------------------------------------------------- protocol rest
+    def close(self) -> None:
+        """Nothing runs between calls; the case stays in RUN_DIR/CFD for inspection and resume."""
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """{"z_faces", "u"}: the grid (checked on load) and the last node velocities (empty before any solve)."""
+        return {"z_faces": self.z_faces.copy(),
+                "u": np.empty(0) if self.last_u is None else self.last_u.copy()}
+
+    def load_state_dict(self, d) -> None:
+        faces = d.get("z_faces")
+        if faces is not None and (np.shape(faces) != self.z_faces.shape or
+                                  not np.allclose(faces, self.z_faces, rtol=1e-12, atol=0.0)):
+            raise ValueError("checkpointed fluid grid differs from this backend's grid")
+        u = np.asarray(d["u"], dtype=np.float64)
+        self.last_u = None if u.size == 0 else u.copy()
+        self._u_case_stale = True   # restart OpenFOAM from the checkpointed profile, not the case's latest U
+
+
+def _generated(folder, names):
+    """copytree filter: what a stand-alone run of the template left behind (logs, times, mesh)."""
+    out = set()
+    for name in names:
+        try:
+            float(name)
+            out.add(name)
+        except ValueError:
+            if name.startswith("log.") or name in ("polyMesh", "postProcessing", "exchange"):
+                out.add(name)
+    return out
+
+
+def _cell(values, n, name):
+    a = np.asarray(values, dtype=np.float64)
+    if a.shape == ():
+        a = np.full(n, float(a))
+    if a.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} contains non-finite values")
+    return a
+
+
+def _tail(log: Path, n: int = LOG_TAIL_LINES) -> str:
+    try:
+        return "\n".join(Path(log).read_text(errors="replace").splitlines()[-n:])
+    except OSError:
+        return ""

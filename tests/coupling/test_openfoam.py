@@ -1,0 +1,127 @@
+"""OpenFOAM backend (Debian's openfoam v1912): agreement with the built-in column, balances, failures."""
+import os
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.openfoam,
+              pytest.mark.skipif(shutil.which("blockMesh") is None,
+                                 reason="OpenFOAM not installed (apt-get install openfoam)")]
+
+S, GA, THETA = 2.65, 20.0, 0.1
+RHO_F, NU, TAU = 1.0 / S, np.sqrt(S) / GA, THETA
+U_STAR = np.sqrt(TAU / RHO_F)
+
+
+@pytest.fixture(scope="module")
+def faces():
+    from demcouple.fluid.grid import make_grid
+
+    return make_grid(50.0, dz_fine=0.05, z_fine_top=5.0, stretch=1.1)
+
+
+def _backends(faces, tmp_path, **kw):
+    from demcouple.coupling.backends import BuiltinFluid
+    from demcouple.coupling.openfoam import OpenFOAMFluid
+
+    of = OpenFOAMFluid.from_parameters(RHO_F, NU, TAU, faces, tmp_path, **kw)
+    bi = BuiltinFluid.from_parameters(RHO_F, NU, TAU, faces, tolerance=1e-12)
+    return of, bi
+
+
+def _intercept(z, u, lo=30.0, hi=200.0):
+    zp = z * U_STAR / NU
+    sel = (zp > lo) & (zp < hi)
+    return float(np.mean(u[sel] / U_STAR - np.log(zp[sel]) / 0.4))
+
+
+def test_clear_water_matches_builtin_from_a_perturbed_start(faces, tmp_path):
+    of, bi = _backends(faces, tmp_path)
+    n = faces.size - 1
+    zero = np.zeros(n)
+    ref = bi.solve(zero, zero, zero)
+    of.load_state_dict({"z_faces": faces, "u": 0.9 * ref.u})   # OpenFOAM must do the converging itself
+    prof = of.solve(zero, zero, zero)
+    assert of.last_picard > 1
+    assert np.abs(prof.u - ref.u).max() < 1e-3 * U_STAR
+    assert abs(_intercept(faces, prof.u) - _intercept(faces, ref.u)) < 0.1
+    assert np.allclose(prof.tau_f, TAU, rtol=1e-12)
+    # case hygiene: one time directory, phi written there, marker last
+    from demcouple.coupling import exchange_format as xf
+
+    times = xf.time_directories(of.case_dir)
+    assert len(times) == 1 and (times[0][1] / "alpha.particles").is_file()
+    assert xf.read_step_marker(of.case_dir)["state"] == "solved"
+
+
+def test_fixed_bed_matches_builtin_and_balances(faces, tmp_path):
+    of, bi = _backends(faces, tmp_path)
+    z = 0.5 * (faces[1:] + faces[:-1])
+    phi = 0.6 * 0.5 * (1.0 - np.tanh((z - 5.0) / 0.5))
+    B = 10.0 * 18.0 * NU * RHO_F * phi / (1.0 - phi) ** 3.1
+    n = z.size
+    u_b = bi.solve(np.zeros(n), np.zeros(n), np.zeros(n)).u
+    of.load_state_dict({"u": u_b})
+    u_o = u_b.copy()
+    for _ in range(4):  # grains at rest: f = B (u_prev - 0), same sequence for both backends
+        u_b = bi.solve(phi, B * 0.5 * (u_b[1:] + u_b[:-1]), B).u
+        prof = of.solve(phi, B * 0.5 * (u_o[1:] + u_o[:-1]), B)
+        u_o = prof.u
+    assert np.abs(u_o - u_b).max() < 1e-3 * U_STAR
+    # discrete momentum balance with (1 - phi), from OpenFOAM's velocities alone
+    h = np.diff(faces)
+    g = np.diff(u_o) / h
+    lc = 0.5 * (prof.l_m[1:] + prof.l_m[:-1])
+    tau_f = RHO_F * (1.0 - phi) * (NU + lc ** 2 * np.abs(g)) * g
+    f_now = 0.5 * h * B * 0.5 * (u_o[1:] + u_o[:-1])      # half-cell shares of the drag at u = u_prev
+    lumped = f_now.copy()
+    lumped[:-1] += f_now[1:]
+    res = np.append(tau_f[1:] - tau_f[:-1], TAU - tau_f[-1]) - lumped
+    # u_prev of the last call is the previous profile: the residual is the B (u - u_prev) term
+    assert np.abs(res).max() < 1e-4 * TAU
+    assert tau_f[0] < 0.2 * TAU   # the bed takes most of the stress
+
+
+def test_smagorinsky_clear_water_log_law(faces, tmp_path):
+    of, bi = _backends(faces, tmp_path, closure="smagorinsky", picard_max=3)
+    n = faces.size - 1
+    prof = of.solve(np.zeros(n), np.zeros(n), np.zeros(n))
+    # van Driest (A+ = 26) gives B ~ 5.2 against Duran's ~ 5.0 at high z+; here only a loose check
+    assert abs(_intercept(faces, prof.u) - 5.2) < 0.6
+
+
+def test_missing_openfoam_gives_install_hint(tmp_path, monkeypatch):
+    from demcouple.coupling.openfoam import OpenFOAMFluid, OpenFOAMNotFoundError
+
+    monkeypatch.setenv("PATH", str(tmp_path))
+    with pytest.raises(OpenFOAMNotFoundError, match="apt-get install openfoam.*WM_PROJECT_DIR"):
+        OpenFOAMFluid.from_parameters(RHO_F, NU, TAU, np.linspace(0, 10, 11), tmp_path)
+
+
+def test_solver_crash_reports_log_tail(faces, tmp_path):
+    from demcouple.coupling.openfoam import OpenFOAMSolverError
+
+    of, _ = _backends(faces, tmp_path)
+    schemes = of.case_dir / "system" / "fvSchemes"
+    schemes.write_text(schemes.read_text().replace("Gauss upwind faceDir corrected", "Gauss noSuchScheme corrected"))
+    n = faces.size - 1
+    with pytest.raises(OpenFOAMSolverError) as err:
+        of.solve(np.zeros(n), np.zeros(n), np.zeros(n))
+    assert "FOAM FATAL ERROR" in err.value.log_tail
+    assert 1 < len(err.value.log_tail.splitlines()) <= 20
+    assert of.last_u is None   # the backend's state is untouched
+
+
+def test_template_allrun_runs_in_a_copy(tmp_path):
+    from demcouple.coupling.openfoam import TEMPLATE_DIR, find_openfoam
+
+    case = tmp_path / "case"
+    shutil.copytree(TEMPLATE_DIR, case)
+    env = find_openfoam()
+    subprocess.run(["sh", str(case / "Allrun")], env=env, check=True, capture_output=True, timeout=60)
+    assert "End" in (case / "log.simpleFoam").read_text()
+    subprocess.run(["sh", str(case / "Allclean")], env=env, check=True, timeout=60)
+    assert (case / "0.orig").is_dir() and not (case / "constant" / "polyMesh").exists()
+    assert not os.path.exists(TEMPLATE_DIR / "log.simpleFoam")
