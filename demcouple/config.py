@@ -456,7 +456,7 @@ class Numerics(_Section):
     dt: float | str = "auto"  # [sqrt(d/g~)] or "auto"
     dt_fraction: float = C.DEFAULT_DT_FRACTION  # [-] auto dt = fraction * t_c(smallest pair)
     skin: float = DEFAULT_SKIN  # [d] Verlet skin
-    threads: int = 0  # 0 = all cores
+    threads: int = 1  # 1 = serial kernels (fastest for small beds); > 1 = parallel kernels; 0 = all cores
     tangential_stiffness_ratio: float = C.TANGENTIAL_STIFFNESS_RATIO  # [-] k_t/k_n
 
     def _validate(self) -> None:
@@ -474,7 +474,7 @@ class Numerics(_Section):
                meaning="the time step as a fraction of the contact time", fix="default 0.05")
         _range(k("skin"), self.skin, 0.0, 2.0, lo_open=True, meaning="the neighbour-list skin [d]",
                fix="default 0.3")
-        _range(k("threads"), self.threads, 0, meaning="the thread count", fix="0 = all cores")
+        _range(k("threads"), self.threads, 0, meaning="the thread count", fix="1 = serial, 0 = all cores")
         _range(k("tangential_stiffness_ratio"), self.tangential_stiffness_ratio, 0.0, 1.0, lo_open=True,
                meaning="k_t/k_n", fix="default 2/7")
 

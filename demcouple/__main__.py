@@ -1,0 +1,5 @@
+import sys
+
+from demcouple.cli import main
+
+sys.exit(main())

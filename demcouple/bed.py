@@ -1,0 +1,180 @@
+"""Bed preparation: a glued rough bottom layer, grains poured above it and settled to rest, cached on disk.
+
+The settled bed depends only on the domain, the grain-size distribution, the contact law and the seed, so it is
+cached under a key of exactly those and reused for every (s, Ga, Theta) with the same bed (a superset of "every
+Theta of the same (s, Ga, domain)"). Settling runs in vacuum under g~ with an extra viscous damping (time
+constant ``SETTLE_DAMPING_TIME``) that speeds it up; it ends when the mean kinetic energy per mobile grain is
+below ``SETTLED_KE_BOUND`` m g~ d (then the grains are set to rest) and the bed has been damped for at least
+``SETTLE_MIN_TIME``.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from demcouple.dem.system import ContactParameters, DEMSystem
+from demcouple.state import Box, ParticleState
+
+log = logging.getLogger(__name__)
+
+SETTLED_KE_BOUND = 1e-6  # [m g~ d] mean kinetic energy per mobile grain at which a bed counts as settled
+SETTLE_DAMPING_TIME = 0.5  # [sqrt(d/g~)] time constant of the extra viscous damping while settling
+SETTLE_MIN_TIME = 10.0  # [sqrt(d/g~)]
+SETTLE_MAX_TIME = 400.0  # [sqrt(d/g~)]
+BED_FORMAT = "demcouple-bed-1"
+
+
+@dataclass(frozen=True)
+class Bed:
+    """A settled bed: positions (N, 3), radii (N,), glued flags (N,) uint8."""
+
+    position: np.ndarray
+    radius: np.ndarray
+    fixed: np.ndarray
+    kinetic_energy_per_grain: float  # [m g~ d] at the end of settling
+
+    @property
+    def top(self) -> float:
+        """Height of the highest grain top [d]."""
+        return float(np.max(self.position[:, 2] + self.radius))
+
+
+def bed_key(scene) -> dict:
+    """Everything the settled bed depends on (and nothing else)."""
+    d, p, n = scene.domain, scene.physics, scene.numerics
+    return {"format": BED_FORMAT, "dims": d.dims, "length": d.length, "width": d.width,
+            "n_particles": d.n_particles_resolved, "polydispersity": p.polydispersity, "seed": scene.run.seed,
+            "stiffness": n.stiffness, "restitution": p.restitution, "friction": p.friction,
+            "tangential_stiffness_ratio": n.tangential_stiffness_ratio}
+
+
+def draw_diameters(rng: np.random.Generator, n: int, polydispersity: float) -> np.ndarray:
+    """Uniform diameters in [1 - p, 1 + p] d (mean d = 1); the paper says only "mild polydispersity"."""
+    return rng.uniform(1.0 - polydispersity, 1.0 + polydispersity, n)
+
+
+def glued_layer(rng, diameters_source, length: float, width: float, dims: str, polydispersity: float):
+    """Rough bottom: grains touching the wall at random heights z = r + U(0, 0.2) and jittered positions."""
+    if dims == "quasi2d":
+        n = max(3, int(math.floor(length)))
+        x = (np.arange(n) + 0.5 + rng.uniform(-0.2, 0.2, n)) * (length / n)
+        y = np.zeros(n)
+    else:
+        nx, ny = max(3, int(math.floor(length))), max(2, int(math.floor(width)))
+        gx, gy = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+        n = nx * ny
+        x = (gx.ravel() + 0.5 + rng.uniform(-0.25, 0.25, n)) * (length / nx)
+        y = (gy.ravel() + 0.5 + rng.uniform(-0.25, 0.25, n)) * (width / ny)
+    d = draw_diameters(rng, n, polydispersity)
+    z = 0.5 * d + rng.uniform(0.0, 0.2, n)
+    return np.column_stack([x % length, y, z]), 0.5 * d
+
+
+def poured_grains(rng, n: int, length: float, width: float, dims: str, polydispersity: float, z0: float):
+    """Mobile grains on a loose jittered lattice (spacing > largest diameter) above z0."""
+    spacing = 1.0 + polydispersity + 0.15
+    nx = max(1, int(math.floor(length / spacing)))
+    ny = 1 if dims == "quasi2d" else max(1, int(math.floor(width / spacing)))
+    per_layer = nx * ny
+    k = np.arange(n)
+    ix, iy, iz = k % nx, (k // nx) % ny, k // per_layer
+    jitter = 0.05
+    x = (ix + 0.5) * (length / nx) + rng.uniform(-jitter, jitter, n)
+    y = np.zeros(n) if dims == "quasi2d" else (iy + 0.5) * (width / ny) + rng.uniform(-jitter, jitter, n)
+    z = z0 + iz * spacing + rng.uniform(-jitter, jitter, n)
+    d = draw_diameters(rng, n, polydispersity)
+    return np.column_stack([x % length, y, z]), 0.5 * d
+
+
+def settle(scene, rng: np.random.Generator, progress=None) -> Bed:
+    """Pour and settle a bed for the scene's domain (vacuum, damped). See module docstring for the criteria."""
+    dm, ph, nm = scene.domain, scene.physics, scene.numerics
+    width = dm.periodic_width
+    glued_pos, glued_r = glued_layer(rng, None, dm.length, dm.width, dm.dims, ph.polydispersity)
+    n_mobile = dm.n_particles_resolved - glued_r.shape[0]
+    if n_mobile < 1:
+        raise ValueError(f"domain: {dm.n_particles_resolved} grains do not even fill the glued layer "
+                         f"({glued_r.shape[0]} grains); increase domain.bed_layers or domain.n_particles")
+    mob_pos, mob_r = poured_grains(rng, n_mobile, dm.length, dm.width, dm.dims, ph.polydispersity,
+                                   z0=float(np.max(glued_pos[:, 2] + glued_r)) + 0.7)
+    height = max(dm.height, float(np.max(mob_pos[:, 2])) + 2.0)
+    state = ParticleState.from_arrays(np.vstack([glued_pos, mob_pos]), np.concatenate([glued_r, mob_r]),
+                                      np.concatenate([np.ones(glued_r.shape[0]), np.zeros(n_mobile)]),
+                                      Box(dm.length, width, height))
+    contacts = ContactParameters(nm.stiffness, nm.stiffness * nm.tangential_stiffness_ratio, ph.restitution,
+                                 ph.friction)
+    dt = scene.dt
+    system = DEMSystem(state, contacts, dt, np.array([0.0, 0.0, -1.0]), nm.skin)
+    damping = math.exp(-dt / SETTLE_DAMPING_TIME)
+    mobile = state.fixed == 0
+    mass_gd = state.mass[mobile]  # m g~ d in internal units
+    check_every = max(1, int(round(0.5 / dt)))
+    max_steps = int(SETTLE_MAX_TIME / dt)
+    ke = math.inf
+    step = 0
+    while step < max_steps:
+        system.step()
+        state.velocity *= damping
+        state.omega *= damping
+        step += 1
+        if step % check_every == 0:
+            v2 = np.sum(state.velocity[mobile] ** 2, axis=1)
+            ke = float(np.mean(0.5 * state.mass[mobile] * v2 / mass_gd))
+            if progress is not None:
+                progress(step * dt, ke)
+            if step * dt >= SETTLE_MIN_TIME and ke < SETTLED_KE_BOUND:
+                break
+    if ke >= SETTLED_KE_BOUND:
+        log.warning("bed did not settle within %.0f time units (mean KE %.2e m g d)", SETTLE_MAX_TIME, ke)
+    return Bed(state.position.copy(), state.radius.copy(), state.fixed.copy(), ke)
+
+
+def _cache_file(scene) -> Path:
+    key = json.dumps(bed_key(scene), sort_keys=True)
+    digest = hashlib.sha256(key.encode()).hexdigest()[:16]
+    return scene.run.bed_cache_path / f"bed_{digest}.npz"
+
+
+def save_bed(path: Path, bed: Bed, key: dict) -> None:
+    """Write atomically (temporary file, then rename)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
+    np.savez(tmp, position=bed.position, radius=bed.radius, fixed=bed.fixed,
+             kinetic_energy_per_grain=bed.kinetic_energy_per_grain, key=json.dumps(key, sort_keys=True))
+    os.replace(tmp, path)
+
+
+def load_bed(path: Path, key: dict) -> Bed | None:
+    """The cached bed, or None if absent, unreadable or made for another key."""
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            if json.loads(str(f["key"])) != key:
+                return None
+            return Bed(f["position"], f["radius"], f["fixed"], float(f["kinetic_energy_per_grain"]))
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def prepare_bed(scene, progress=None) -> tuple[Bed, Path | None, bool]:
+    """Settled bed for the scene: from the cache if present, else settled now (and cached if enabled).
+
+    Returns (bed, cache_path or None, reused).
+    """
+    key = bed_key(scene)
+    path = _cache_file(scene) if scene.run.settle else None
+    if path is not None:
+        bed = load_bed(path, key)
+        if bed is not None:
+            return bed, path, True
+    rng = np.random.default_rng(scene.run.seed)
+    bed = settle(scene, rng, progress)
+    if path is not None:
+        save_bed(path, bed, key)
+    return bed, path, False

@@ -1,0 +1,272 @@
+"""Command line: ``demcouple run | analyze | law | check``.
+
+Exit status: 0 done; 2 bad input (scene, run folder, checkpoint); 3 the run left what the model covers or the
+fluid solver failed (outputs so far intact and resumable); 130/143 interrupted by SIGINT/SIGTERM after a
+checkpoint (resume with ``--resume DIR``).
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import shutil
+import signal
+import sys
+from pathlib import Path
+
+EXIT_BAD_INPUT = 2
+EXIT_RUN_FAILED = 3
+RUN_OUTPUTS = ("run.h5", "summary.json", "checkpoint.npz", "checkpoint.prev.npz", "scene.resolved.toml",
+               "run.log", "vtk", "CFD")
+
+
+def _error(message: str, status: int = EXIT_BAD_INPUT) -> int:
+    print(f"demcouple: error: {message}", file=sys.stderr)
+    return status
+
+
+def _setup_logging(run_dir: Path, quiet: bool) -> None:
+    root = logging.getLogger()
+    root.setLevel(logging.INFO)
+    for h in list(root.handlers):
+        root.removeHandler(h)
+    fh = logging.FileHandler(run_dir / "run.log")
+    fh.setFormatter(logging.Formatter("%(asctime)s %(levelname)-7s %(name)s: %(message)s"))
+    root.addHandler(fh)
+    sh = logging.StreamHandler(sys.stderr)
+    sh.setLevel(logging.WARNING if quiet else logging.INFO)
+    sh.setFormatter(logging.Formatter("%(message)s"))
+    root.addHandler(sh)
+
+
+def _describe(scene, log) -> None:
+    ph, dm, nm = scene.physics, scene.domain, scene.numerics
+    from demcouple.dem.timestep import contact_time, smallest_pair_mass
+
+    log.info("scene: s = %g, Ga = %g, Theta = %g, slope = %g deg; %s domain %g x %g d, height %g d, %d grains",
+             ph.s, ph.Ga, ph.Theta, ph.slope_deg, dm.dims, dm.length, dm.width, dm.height, dm.n_particles_resolved)
+    if scene.material is not None:
+        for line in scene.material_summary().splitlines():
+            log.info("material: %s", line)
+    t_c = contact_time(nm.stiffness, ph.restitution, smallest_pair_mass(ph.polydispersity))
+    why = (f"auto: {nm.dt_fraction:g} x the binary contact time {t_c:.4g} of the smallest pair"
+           if nm.dt == "auto" else "numerics.dt")
+    log.info("dt = %.4g sqrt(d/g~) (%s; stability limit %.4g)", scene.dt, why, scene.stability_limit)
+    log.info("units: d, rho_p, g~ = (1 - 1/s) g; rho_f = %.4g, nu = %.4g, u* = %.4g sqrt(g~ d)",
+             ph.rho_f, ph.nu, ph.u_star)
+
+
+def _prepare_run_dir(out: Path, force: bool) -> str | None:
+    if out.exists() and any((out / name).exists() for name in RUN_OUTPUTS):
+        if not force:
+            return (f"{out} already holds a run; continue it with 'demcouple run --resume {out}' or overwrite it "
+                    f"with --force")
+        for name in RUN_OUTPUTS:
+            p = out / name
+            if p.is_dir():
+                shutil.rmtree(p)
+            elif p.exists():
+                p.unlink()
+    out.mkdir(parents=True, exist_ok=True)
+    return None
+
+
+def cmd_run(args) -> int:
+    from demcouple.config import SceneError, load_scene
+
+    resume = args.resume is not None
+    if resume:
+        out = Path(args.resume)
+        if args.scene is not None:
+            return _error("give either SCENE or --resume DIR (a resumed run uses DIR/scene.resolved.toml)")
+        scene_path = out / "scene.resolved.toml"
+        if not scene_path.exists():
+            return _error(f"{out} has no scene.resolved.toml: not a demcouple run folder")
+        bad = [o for o in args.set if not o.startswith("run.")]
+        if bad:
+            return _error(f"--set {bad[0]}: a resumed run may only change [run] keys (e.g. run.duration)")
+    else:
+        if args.scene is None or args.out is None:
+            return _error("'demcouple run' needs SCENE and --out DIR (or --resume DIR)")
+        out, scene_path = Path(args.out), Path(args.scene)
+    try:
+        scene = load_scene(scene_path, args.set)
+        if args.fluid:
+            scene = scene.replace(fluid={"backend": args.fluid})
+    except SceneError as exc:
+        return _error(str(exc))
+    except FileNotFoundError:
+        return _error(f"{scene_path}: no such scene file")
+    if not resume:
+        problem = _prepare_run_dir(out, args.force)
+        if problem:
+            return _error(problem)
+        (out / "scene.resolved.toml").write_text(scene.to_toml())
+    _setup_logging(out, args.quiet)
+    log = logging.getLogger("demcouple")
+    return _run(scene, out, resume, args, log)
+
+
+def _run(scene, out: Path, resume: bool, args, log) -> int:
+    if scene.numerics.threads != 1:  # must happen before the kernels are imported (demcouple._jit)
+        import os
+
+        import numba
+
+        threads = scene.numerics.threads or numba.config.NUMBA_NUM_THREADS
+        os.environ.setdefault("DEMCOUPLE_THREADS", str(threads))
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+
+    from demcouple.bed import prepare_bed
+    from demcouple.io.checkpoint import CheckpointError, load_checkpoint, restore, save_checkpoint
+    from demcouple.progress import ProgressBar
+    from demcouple.simulation import Simulation, SimulationError, make_state
+
+    _describe(scene, log)
+    meta = arrays = None
+    if resume:
+        try:
+            meta, arrays, ck_path = load_checkpoint(out)
+        except CheckpointError as exc:
+            return _error(str(exc))
+        from demcouple.bed import Bed
+
+        bed = Bed(arrays["position"], arrays["radius"], arrays["fixed"], float("nan"))
+        log.info("resuming from %s at t = %.3f (step %d)", ck_path.name, meta["time"], meta["step"])
+    else:
+        settle_bar = ProgressBar(200.0, enabled=None if not args.quiet else False)
+
+        def report(t, ke):
+            settle_bar.update(t, extra=f"settling bed, mean KE {ke:.1e} m g d")
+
+        bed, cache, reused = prepare_bed(scene, progress=report)
+        settle_bar.close()
+        log.info("settled bed %s %s (mean KE per grain %.1e m g~ d, top at %.2f d)",
+                 "reused from" if reused else "prepared and cached in" if cache else "prepared (not cached)",
+                 cache or "", bed.kinetic_energy_per_grain, bed.top)
+        if bed.top > scene.domain.height - 5:
+            return _error(f"domain.height = {scene.domain.height:g}: the settled bed reaches {bed.top:.1f} d; "
+                          f"raise domain.height to at least {math.ceil(bed.top + 5)}")
+    try:
+        sim = Simulation(scene, make_state(scene, bed), out)
+    except Exception as exc:  # fluid backend construction (OpenFOAM missing, ...)
+        return _fluid_error(exc, log)
+    log.info("active forces: %s", sim.active_forces())
+    if resume:
+        try:
+            restore(sim, meta, arrays)
+        except CheckpointError as exc:
+            return _error(str(exc))
+        sim.open_outputs(counts=meta["counts"])
+    else:
+        sim.open_outputs()
+    sim.progress = ProgressBar(scene.run.duration, enabled=False if args.quiet else None)
+
+    def on_signal(signum, frame):
+        sim.stop_requested = signal.Signals(signum).name
+
+    old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    status = 0
+    reason = None
+    try:
+        reason = sim.run(checkpoint=save_checkpoint)
+    except SimulationError as exc:
+        log.error("%s", exc)
+        status = EXIT_RUN_FAILED
+    except Exception as exc:
+        status = _fluid_error(exc, log)
+        if status == 1:
+            raise
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        sim.progress.close()
+        summary = sim.write_summary(reason)
+        sim.close()
+    if reason in ("SIGINT", "SIGTERM"):
+        log.warning("interrupted by %s at t = %.3f; checkpoint written: resume with 'demcouple run --resume %s'",
+                    reason, sim.time, out)
+        return 130 if reason == "SIGINT" else 143
+    if status == 0:
+        _print_summary(summary, out)
+    return status
+
+
+def _fluid_error(exc, log) -> int:
+    """Map fluid-backend failures to a clear message and exit status 3 (1 = not a fluid error)."""
+    name = type(exc).__name__
+    if name in ("OpenFOAMNotFoundError", "OpenFOAMSolverError", "OpenFOAMTimeoutError", "FluidSolverError"):
+        log.error("fluid solver: %s", exc)
+        tail = getattr(exc, "log_tail", None)
+        if tail:
+            log.error("last lines of the solver log:\n%s", tail if isinstance(tail, str) else "\n".join(tail))
+        log.error("the grain state and outputs up to the last checkpoint are intact; fix the cause and resume "
+                  "with --resume")
+        return EXIT_RUN_FAILED
+    return 1
+
+
+def _print_summary(summary: dict, out: Path) -> None:
+    def pm(key):
+        return f"{summary[key]:.4g} +- {summary.get(key + '_err', float('nan')):.2g}"
+
+    steady = f"steady since t = {summary['t_steady']:.1f}" if summary["steady"] else "NOT steady (averages of the last half)"
+    print(f"Q* = {pm('Q_star')}   M* = {pm('M_star')}   vx* = {pm('vx_star')}   ({steady}, t_end = "
+          f"{summary['t_end']:.1f})")
+    print(f"outputs: {out}/run.h5, {out}/summary.json, {out}/vtk/grains.pvd, {out}/run.log")
+
+
+def cmd_check(args) -> int:
+    from demcouple.config import SceneError, load_scene
+
+    try:
+        scene = load_scene(args.scene, args.set)
+    except SceneError as exc:
+        return _error(str(exc))
+    except FileNotFoundError:
+        return _error(f"{args.scene}: no such scene file")
+    if scene.material is not None:
+        print(scene.material_summary())
+    print(scene.to_toml(), end="")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="demcouple", description="Coupled fluid-DEM simulation of sediment "
+                                "transport by wind and water (Pähtz & Durán 2020 model).")
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run a scene (or resume a run folder)",
+                       description="Run SCENE into the run folder DIR: run.h5, summary.json, vtk/, run.log.")
+    r.add_argument("scene", nargs="?", help="scene TOML file (see docs/scene_reference.md)")
+    r.add_argument("--out", help="run folder to create")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scene key, e.g. --set physics.Theta=0.1 (repeatable)")
+    r.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
+    r.add_argument("--force", action="store_true", help="overwrite a run folder that already holds a run")
+    r.add_argument("--fluid", choices=("builtin", "openfoam", "none"), help="override fluid.backend")
+    r.add_argument("--quiet", action="store_true", help="no progress bar, warnings only")
+    r.set_defaults(func=cmd_run)
+    c = sub.add_parser("check", help="validate a scene and print it fully resolved")
+    c.add_argument("scene")
+    c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    c.set_defaults(func=cmd_check)
+    a = sub.add_parser("analyze", help="post-process run folders (profiles, Q*, M*, z_r, dissipation, fits)",
+                       add_help=False)
+    a.set_defaults(func=None, forward="analyze")
+    lw = sub.add_parser("law", help="planetary calculator: Eq. (4) and the classic transport laws", add_help=False)
+    lw.set_defaults(func=None, forward="law")
+    return p
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in ("analyze", "law"):
+        from postprocess.cli import analyze_main, law_main
+
+        return (analyze_main if argv[0] == "analyze" else law_main)(argv[1:])
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,418 @@
+"""Simulation: owns the state, the clock, the fluid coupling and the order of operations (see ``run``)."""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import time as _time
+from pathlib import Path
+
+import numpy as np
+
+from demcouple import __version__
+from demcouple.coupling.averaging import deposit_to_cells, interpolate_velocity
+from demcouple.coupling.backends import FluidProfile, make_fluid_backend
+from demcouple.coupling.fluid_forces import apply_drag
+from demcouple.dem.system import ContactParameters, DEMSystem
+from demcouple.io.hdf5 import TIMESERIES, RunFileWriter
+from demcouple.schedules import TimeInterval, WallTimeInterval
+from demcouple.state import Box, ParticleState
+from demcouple.statistics import block_average, detect_steady_state, relative_error_reached
+
+log = logging.getLogger(__name__)
+
+OVERLAP_WARNING = 0.05  # [d] overlaps above this are logged (issue 3: the maximum overlap must stay below 5 % d)
+OVERLAP_ERROR = 0.2  # [d] overlaps above this mean the contacts are far too soft: stop with a clear error
+STEADY_CHECK_INTERVAL = 5.0  # [sqrt(d/g~)] how often the steady-state detector looks at Q(t), M(t)
+BED_SURFACE_FRACTION = 0.5  # provisional bed surface: highest height where phi >= this * max(phi)
+
+
+class SimulationError(RuntimeError):
+    """The run left the range the model covers (NaN, huge overlaps, grains escaping); outputs stay intact."""
+
+
+def provisional_bed_surface(z_faces: np.ndarray, phi: np.ndarray) -> float:
+    """Highest cell top where phi >= BED_SURFACE_FRACTION * max(phi) [d] (until z_r of issue 4 is used)."""
+    if phi.size == 0 or not np.any(phi > 0.0):
+        return 0.0
+    dense = np.nonzero(phi >= BED_SURFACE_FRACTION * phi.max())[0]
+    return float(z_faces[dense[-1] + 1])
+
+
+def phi_histogram(z, radius, area, dz=0.25, top=None):
+    """Centre-based volume fraction on a uniform grid (used when there is no fluid grid)."""
+    top = float(np.max(z + radius)) + dz if top is None else top
+    faces = np.arange(0.0, top + dz, dz)
+    vol = (4.0 / 3.0) * math.pi * radius**3
+    hist, _ = np.histogram(z, bins=faces, weights=vol)
+    return faces, hist / (area * dz)
+
+
+class Simulation:
+    """A coupled DEM-fluid run in a run folder.
+
+    Attributes read by writers (which never modify them): ``time``, ``step``, ``state``, ``fluid_force``,
+    ``fluid_profile``, ``contact_count()``.
+    """
+
+    def __init__(self, scene, state: ParticleState, run_dir, *, fluid="auto", progress=None):
+        self.scene = scene
+        self.state = state
+        self.run_dir = Path(run_dir)
+        self.dt = float(scene.dt)
+        self.step = 0
+        self.time = 0.0
+        ph, nm = scene.physics, scene.numerics
+        self.area = float(scene.domain.area)
+        self.contacts = ContactParameters(nm.stiffness, nm.stiffness * nm.tangential_stiffness_ratio,
+                                          ph.restitution, ph.friction)
+        self.dem = DEMSystem(state, self.contacts, self.dt, np.array(ph.gravity_vector), nm.skin)
+        self.fluid = make_fluid_backend(scene, self.run_dir) if fluid == "auto" else fluid
+        self.coupling_interval = int(scene.fluid.coupling_interval)
+        n = state.n
+        self.fluid_force = np.zeros((n, 3))
+        self.beta = np.zeros(n)
+        self.u_at_grain = np.zeros(n)
+        self.fluid_profile: FluidProfile | None = None
+        if self.fluid is not None:
+            self.z_faces = np.ascontiguousarray(self.fluid.z_faces, dtype=np.float64)
+            n_cells = self.z_faces.shape[0] - 1
+            self.phi_sum = np.zeros(n_cells)
+            self.f_sum = np.zeros(n_cells)
+            self.b_sum = np.zeros(n_cells)
+            self.last_drag_force_density = np.zeros(n_cells)
+        else:
+            self.z_faces = None
+        self.n_accumulated = 0
+        self.last_boundary_step = -1
+        self.stop_requested: str | None = None
+        self.progress = progress
+        self.series = {name: [] for name in TIMESERIES}  # all samples of this run (for steady-state tests)
+        self._pending = {name: [] for name in TIMESERIES}  # not yet in run.h5
+        self.steady = None
+        self.t_steady: float | None = None
+        self.writer: RunFileWriter | None = None
+        self.vtk = None
+        self.timeseries_schedule = TimeInterval(scene.run.timeseries_interval)
+        self.snapshot_schedule = TimeInterval(scene.run.snapshot_interval)
+        self.fluid_schedule = TimeInterval(scene.run.fluid_output_interval)
+        self.steady_schedule = TimeInterval(STEADY_CHECK_INTERVAL, start=0.0)
+        self.checkpoint_schedule = WallTimeInterval(scene.run.checkpoint_interval)
+        self.wall_start = _time.monotonic()
+        self.wall_elapsed_before = 0.0  # wall time of earlier segments of a resumed run
+        self.fluid_seconds = 0.0
+        self.coupling_seconds = 0.0
+        self.dem_seconds = 0.0
+        self.warned = set()
+
+    # ------------------------------------------------------------------ outputs
+    def open_outputs(self, counts: dict | None = None) -> None:
+        """Create (or, on resume, reopen and truncate) run.h5 and the VTK series."""
+        from demcouple.io.vtk import VTKWriter
+
+        s = self.state
+        self.writer = RunFileWriter(self.run_dir / "run.h5", scene_toml=self.scene.to_toml(),
+                                    scene_json=self.scene.to_json(), code_version=__version__, radius=s.radius,
+                                    mass=s.mass, fixed=s.fixed, z_faces=self.z_faces, counts=counts)
+        if self.scene.run.vtk_interval > 0:
+            # on resume keep the frames written up to the checkpoint time (the time itself included)
+            self.vtk = VTKWriter(self.run_dir, self.scene.run.vtk_interval,
+                                 resume_time=self.time + 0.5 * self.dt if counts is not None else None)
+
+    def contact_count(self) -> np.ndarray:
+        return self.dem.contact_count()
+
+    # ------------------------------------------------------------------ fluid coupling
+    def _deposit(self) -> None:
+        s = self.state
+        deposit_to_cells(s.position[:, 2], s.radius, self.fluid_force[:, 0], self.beta, self.z_faces, self.area,
+                         self.phi_sum, self.f_sum, self.b_sum)
+        self.n_accumulated += 1
+
+    def solve_fluid(self) -> None:
+        """Average the accumulated phi, f, B over the interval and recompute the fluid profile."""
+        t0 = _time.perf_counter()
+        if self.n_accumulated == 0:  # first solve: the bed at rest, Stokes drag coefficients
+            s = self.state
+            self.beta[:] = 0.0
+            vel = np.zeros_like(s.velocity)
+            apply_drag(vel, s.radius, s.inv_mass, np.ones_like(s.fixed), np.zeros(s.n), self.scene.physics.rho_f,
+                       self.scene.physics.nu, self.scene.physics.drag_c_inf, self.scene.physics.drag_re_c,
+                       self.dt, np.zeros_like(s.velocity), self.beta)
+            self.fluid_force[:] = 0.0
+            self._deposit()
+        k = 1.0 / self.n_accumulated
+        phi, f, b = self.phi_sum * k, self.f_sum * k, self.b_sum * k
+        t1 = _time.perf_counter()
+        self.fluid_profile = self.fluid.solve(phi, f, b)
+        self.fluid_seconds += _time.perf_counter() - t1
+        self.last_drag_force_density = f
+        self.phi_sum[:] = 0.0
+        self.f_sum[:] = 0.0
+        self.b_sum[:] = 0.0
+        self.n_accumulated = 0
+        self.coupling_seconds += t1 - t0
+        u = self.fluid_profile.u
+        if not np.all(np.isfinite(u)):
+            raise SimulationError("fluid solver returned a non-finite velocity profile")
+
+    def _apply_fluid_forces(self) -> None:
+        s, ph = self.state, self.scene.physics
+        interpolate_velocity(s.position[:, 2], self.z_faces, self.fluid_profile.u, self.u_at_grain)
+        apply_drag(s.velocity, s.radius, s.inv_mass, s.fixed, self.u_at_grain, ph.rho_f, ph.nu, ph.drag_c_inf,
+                   ph.drag_re_c, self.dt, self.fluid_force, self.beta)
+        self._deposit()
+
+    # ------------------------------------------------------------------ diagnostics
+    def bed_surface(self) -> float:
+        if self.fluid_profile is not None:
+            return provisional_bed_surface(self.z_faces, self.fluid_profile.phi)
+        s = self.state
+        faces, phi = phi_histogram(s.position[:, 2], s.radius, self.area)
+        return provisional_bed_surface(faces, phi)
+
+    def sample(self) -> dict[str, float]:
+        """One row of the time series (read-only on the state)."""
+        s = self.state
+        mobile = s.fixed == 0
+        momentum = float(np.sum(s.mass * s.velocity[:, 0])) / self.area
+        z_bed = self.bed_surface()
+        above = mobile & (s.position[:, 2] > z_bed)
+        load = float(np.sum(s.mass[above])) / self.area
+        sqrt_s = math.sqrt(self.scene.physics.s)
+        return {"t": self.time, "kinetic_energy": s.kinetic_energy(), "momentum_x_per_area": momentum,
+                "n_contacts": float(self.dem.n_contacts()), "Q": momentum, "M": load, "Q_star": momentum / sqrt_s,
+                "M_star": load, "max_overlap": self.dem.max_overlap(), "z_bed": z_bed,
+                "n_top_grains": float(np.count_nonzero(s.position[:, 2] > s.box.height - 2.0))}
+
+    def record_sample(self) -> None:
+        row = self.sample()
+        for name, value in row.items():
+            self.series[name].append(value)
+            self._pending[name].append(value)
+        if len(self._pending["t"]) >= 20:
+            self.flush_samples()
+        if row["max_overlap"] > OVERLAP_WARNING and "overlap" not in self.warned:
+            self.warned.add("overlap")
+            log.warning("t = %.2f: maximum overlap %.3f d exceeds %.2f d (contacts too soft for this flow; "
+                        "raise numerics.stiffness)", self.time, row["max_overlap"], OVERLAP_WARNING)
+        if row["n_top_grains"] > 0 and "top" not in self.warned:
+            self.warned.add("top")
+            log.warning("t = %.2f: grains within 2 d of the top wall (domain.height = %g): raise domain.height",
+                        self.time, self.state.box.height)
+
+    def flush_samples(self) -> None:
+        if self.writer is not None and self._pending["t"]:
+            self.writer.append_timeseries(self._pending)
+        self._pending = {name: [] for name in TIMESERIES}
+
+    def write_snapshot(self) -> None:
+        s, nl = self.state, self.dem.neighbors
+        touching = np.nonzero(nl.pair_overlap > 0.0)[0]
+        pi = nl.pair_i()[touching]
+        pj = nl.pair_j[touching]
+        branch = s.position[pi] - s.position[pj]
+        branch[:, 0] -= s.box.length * np.round(branch[:, 0] / s.box.length)
+        if s.box.width > 0:
+            branch[:, 1] -= s.box.width * np.round(branch[:, 1] / s.box.width)
+        vectors = {"position": s.position, "velocity": s.velocity, "omega": s.omega, "contact_force": s.force,
+                   "fluid_force": self.fluid_force}
+        self.writer.append_snapshot(self.time, vectors, pi, pj, nl.pair_force[touching], branch)
+
+    def update_steady_state(self) -> None:
+        t = np.asarray(self.series["t"])
+        if t.size < 64:
+            return
+        self.steady = detect_steady_state(t, [np.asarray(self.series["Q"]), np.asarray(self.series["M"])])
+        if self.steady.steady and self.t_steady is None:
+            log.info("t = %.1f: steady state reached (from t_s = %.1f)", self.time, self.steady.t_steady)
+        self.t_steady = self.steady.t_steady if self.steady.steady else None
+
+    def _outputs_due(self) -> None:
+        if self.timeseries_schedule.is_due(self.time):
+            self.record_sample()
+        if self.writer is not None:
+            if self.snapshot_schedule.is_due(self.time):
+                self.write_snapshot()
+            if self.fluid_profile is not None and self.fluid_schedule.is_due(self.time):
+                self.writer.append_fluid(self.time, self.fluid_profile, self.last_drag_force_density)
+        if self.vtk is not None and self.vtk.is_due(self.time):
+            self.vtk.write(self)
+        if self.steady_schedule.is_due(self.time):
+            self.update_steady_state()
+
+    # ------------------------------------------------------------------ checks
+    def check_state(self) -> None:
+        s = self.state
+        if not (np.all(np.isfinite(s.velocity)) and np.all(np.isfinite(s.position))):
+            raise SimulationError(
+                f"t = {self.time:.4g}: non-finite grain velocities or positions (the time step is too large for "
+                f"this scene or the flow is outside what the model covers); the outputs up to the last "
+                f"checkpoint are intact")
+        overlap = self.dem.max_overlap()
+        if overlap > OVERLAP_ERROR:
+            raise SimulationError(
+                f"t = {self.time:.4g}: overlap {overlap:.3f} d exceeds {OVERLAP_ERROR} d: the contacts are far too "
+                f"soft for this flow; raise numerics.stiffness (and let dt = \"auto\" follow)")
+        below = np.count_nonzero(s.position[:, 2] < -1.0)
+        if below:
+            raise SimulationError(f"t = {self.time:.4g}: {below} grains fell through the bottom wall")
+
+    # ------------------------------------------------------------------ main loop
+    def should_stop(self, duration: float) -> str | None:
+        if self.stop_requested:
+            return self.stop_requested
+        if self.time >= duration - 1e-9 * duration:
+            return "duration"
+        run = self.scene.run
+        if run.max_wall_time > 0 and self.wall_seconds() >= run.max_wall_time:
+            return "max_wall_time"
+        if run.target_rel_error and self.t_steady is not None:
+            t = np.asarray(self.series["t"])
+            q = np.asarray(self.series["Q"])[t >= self.t_steady]
+            if relative_error_reached(q, run.target_rel_error):
+                return "target_rel_error"
+        return None
+
+    def wall_seconds(self) -> float:
+        return self.wall_elapsed_before + (_time.monotonic() - self.wall_start)
+
+    def run(self, duration: float | None = None, checkpoint=None) -> str:
+        """Advance until ``duration`` (default scene.run.duration) or another stop rule; returns the reason.
+
+        Order of operations::
+
+            if step == 0: solve the fluid for the bed at rest; write the t = 0 outputs
+            loop:
+                at a coupling boundary (step % coupling_interval == 0):
+                    average phi, f_x, B over the interval -> fluid backend -> new u(z)  (not at step 0)
+                    check the state (NaN, overlaps); checkpoint if due (wall clock) or stopping
+                    stop if t >= duration, wall time, target error reached, or a signal arrived
+                DEM step:
+                    1. v += dt/2 a; omega += dt/2 T/I; x += dt v  (wrap x, y; reflect at the top)
+                    2. rebuild the Verlet list if a grain moved > skin/2
+                    3. contact forces at the new positions (predicted end-of-step velocities)
+                    4. v += dt/2 a; omega += dt/2 T/I
+                    5. drag: implicit relaxation toward u(z_i); deposit phi, f_x, B shares on the fluid cells
+                step += 1; t = step dt
+                outputs due: time series sample, HDF5 snapshot, fluid profile, VTK frame, steady-state test
+            at exit: flush outputs, final checkpoint
+        ``checkpoint`` is a callable(sim) that writes a checkpoint (io/checkpoint.py).
+        """
+        duration = self.scene.run.duration if duration is None else duration
+        if self.step == 0 and self.last_boundary_step < 0:
+            if self.fluid is not None:
+                self.solve_fluid()
+            self.last_boundary_step = 0
+            self._outputs_due()
+        n = self.coupling_interval
+        last_report = _time.monotonic()
+        last_step = self.step
+        reason = None
+        try:
+            while True:
+                if self.step % n == 0 and self.step != self.last_boundary_step:
+                    if self.fluid is not None:
+                        self.solve_fluid()
+                    self.last_boundary_step = self.step
+                    self.check_state()
+                    reason = self.should_stop(duration)
+                    if checkpoint is not None and (reason is not None or self.checkpoint_schedule.is_due()):
+                        self.flush_samples()
+                        checkpoint(self)
+                    if reason is not None:
+                        break
+                    now = _time.monotonic()
+                    if self.progress is not None and now - last_report > 0.25:
+                        rate = (self.step - last_step) / (now - last_report)
+                        self.progress.update(self.time, rate, self.steady, t_steady=self.t_steady)
+                        last_report, last_step = now, self.step
+                t0 = _time.perf_counter()
+                self.dem.step_positions()
+                self.dem.step_velocities()
+                if self.fluid is not None:
+                    self._apply_fluid_forces()
+                self.dem_seconds += _time.perf_counter() - t0
+                self.step += 1
+                self.time = self.step * self.dt
+                self._outputs_due()
+        finally:
+            self.flush_samples()
+        if self.progress is not None:
+            self.progress.update(self.time, None, self.steady, t_steady=self.t_steady)
+        return reason
+
+    # ------------------------------------------------------------------ results
+    def summary(self, stop_reason: str | None = None) -> dict:
+        """Steady-state averages with block-averaging errors, and the scene's numbers (summary.json)."""
+        self.update_steady_state()
+        t = np.asarray(self.series["t"])
+        steady = self.t_steady is not None
+        t_from = self.t_steady if steady else (t[-1] / 2 if t.size else 0.0)
+        sel = t >= t_from
+        out = {"s": self.scene.physics.s, "Ga": self.scene.physics.Ga, "Theta": self.scene.physics.Theta,
+               "slope_deg": self.scene.physics.slope_deg, "steady": bool(steady),
+               "t_steady": float(self.t_steady) if steady else None, "steady_from": float(t_from),
+               "t_end": float(self.time), "steps": int(self.step), "dt": self.dt,
+               "n_particles": int(self.state.n), "n_mobile": int(self.state.n_mobile),
+               "fluid_backend": self.scene.fluid.backend, "stop_reason": stop_reason,
+               "bed_surface_criterion": "provisional: z_bed = highest fluid-cell top with phi >= 0.5 max(phi); "
+                                        "M counts mobile grains whose centre is above z_bed",
+               "wall_seconds": self.wall_seconds(), "dem_seconds": self.dem_seconds,
+               "fluid_seconds": self.fluid_seconds, "coupling_seconds": self.coupling_seconds,
+               "code_version": __version__,
+               "units": {"Q_star": "Q/(rho_p d sqrt(s g~ d))", "M_star": "M/(rho_p d)", "vx_star": "v/sqrt(s g~ d)",
+                         "t": "sqrt(d/g~)"}}
+        for key, name in (("Q_star", "Q_star"), ("M_star", "M_star")):
+            x = np.asarray(self.series[name])[sel]
+            if x.size >= 16:
+                ba = block_average(x)
+                out[key], out[key + "_err"] = float(ba.mean), float(ba.std_error)
+            elif x.size:
+                out[key], out[key + "_err"] = float(x.mean()), float(x.std() / math.sqrt(x.size))
+            else:
+                out[key], out[key + "_err"] = float("nan"), float("nan")
+        q, m = out["Q_star"], out["M_star"]
+        out["vx_star"] = q / m if m > 0 else float("nan")
+        if m > 0 and q != 0:
+            out["vx_star_err"] = abs(out["vx_star"]) * math.hypot(out["Q_star_err"] / q, out["M_star_err"] / m)
+        else:
+            out["vx_star_err"] = float("nan")
+        return out
+
+    def write_summary(self, stop_reason: str | None = None) -> dict:
+        out = self.summary(stop_reason)
+        tmp = self.run_dir / "summary.json.tmp"
+        tmp.write_text(json.dumps(out, indent=2, allow_nan=True) + "\n")
+        os.replace(tmp, self.run_dir / "summary.json")
+        return out
+
+    def close(self) -> None:
+        self.flush_samples()
+        if self.writer is not None:
+            self.writer.close()
+        if self.vtk is not None:
+            self.vtk.close()
+        if self.fluid is not None:
+            self.fluid.close()
+
+    def active_forces(self) -> str:
+        ph = self.scene.physics
+        parts = ["contacts (linear spring-dashpot e = %g, Coulomb mu_c = %g)" % (ph.restitution, ph.friction),
+                 "gravity with buoyancy (g~, slope %g deg)" % ph.slope_deg]
+        if self.fluid is None:
+            parts.append("no fluid (fluid.backend = none): no drag, no added mass")
+        else:
+            parts.append("drag (C_inf = %g, Re_c = %g, implicit relaxation)" % (ph.drag_c_inf, ph.drag_re_c))
+            parts.append("added mass (C_a = 0.5, as inertial mass)" if ph.added_mass_enabled
+                         else "added mass off (s = %g: its effect ~ 1/(2s) is negligible)" % ph.s)
+        return "; ".join(parts)
+
+
+def make_state(scene, bed) -> ParticleState:
+    """Particle state of a scene from a settled bed (grains at rest)."""
+    dm = scene.domain
+    return ParticleState.from_arrays(bed.position.copy(), bed.radius.copy(), bed.fixed.copy(),
+                                     Box(dm.length, dm.periodic_width, dm.height),
+                                     added_mass_ratio=scene.physics.added_mass_ratio)
