@@ -51,7 +51,7 @@ def bed_key(scene) -> dict:
     d, p, n = scene.domain, scene.physics, scene.numerics
     return {"format": BED_FORMAT, "dims": d.dims, "length": d.length, "width": d.width,
             "n_particles": d.n_particles_resolved, "polydispersity": p.polydispersity, "seed": scene.run.seed,
-            "stiffness": n.stiffness, "restitution": p.restitution, "friction": p.friction,
+            "stiffness": scene.stiffness, "restitution": p.restitution, "friction": p.friction,
             "tangential_stiffness_ratio": n.tangential_stiffness_ratio}
 
 
@@ -108,7 +108,7 @@ def settle(scene, rng: np.random.Generator, progress=None) -> Bed:
     state = ParticleState.from_arrays(np.vstack([glued_pos, mob_pos]), np.concatenate([glued_r, mob_r]),
                                       np.concatenate([np.ones(glued_r.shape[0]), np.zeros(n_mobile)]),
                                       Box(dm.length, width, height))
-    contacts = ContactParameters(nm.stiffness, nm.stiffness * nm.tangential_stiffness_ratio, ph.restitution,
+    contacts = ContactParameters(scene.stiffness, scene.stiffness * nm.tangential_stiffness_ratio, ph.restitution,
                                  ph.friction)
     dt = scene.dt
     system = DEMSystem(state, contacts, dt, np.array([0.0, 0.0, -1.0]), nm.skin)

@@ -48,10 +48,17 @@ def _describe(scene, log) -> None:
     if scene.material is not None:
         for line in scene.material_summary().splitlines():
             log.info("material: %s", line)
-    t_c = contact_time(nm.stiffness, ph.restitution, smallest_pair_mass(ph.polydispersity))
+    t_c = contact_time(scene.stiffness, ph.restitution, smallest_pair_mass(ph.polydispersity))
     why = (f"auto: {nm.dt_fraction:g} x the binary contact time {t_c:.4g} of the smallest pair"
            if nm.dt == "auto" else "numerics.dt")
     log.info("dt = %.4g sqrt(d/g~) (%s; stability limit %.4g)", scene.dt, why, scene.stability_limit)
+    from demcouple.constants import DEFAULT_STIFFNESS
+
+    if nm.stiffness == "auto" and scene.stiffness > DEFAULT_STIFFNESS:
+        log.info("stiffness k_n = %.4g rho_p g~ d^2 (auto: raised from the model_notes value %.4g so that impacts "
+                 "at 2 u* overlap < 4 %% d)", scene.stiffness, DEFAULT_STIFFNESS)
+    else:
+        log.info("stiffness k_n = %.4g rho_p g~ d^2", scene.stiffness)
     log.info("units: d, rho_p, g~ = (1 - 1/s) g; rho_f = %.4g, nu = %.4g, u* = %.4g sqrt(g~ d)",
              ph.rho_f, ph.nu, ph.u_star)
 

@@ -452,7 +452,7 @@ class Numerics(_Section):
 
     _name: ClassVar[str] = "numerics"
 
-    stiffness: float = C.DEFAULT_STIFFNESS  # [rho_p g~ d^2] normal spring k_n
+    stiffness: float | str = "auto"  # [rho_p g~ d^2] normal spring k_n, or "auto" (see resolved_stiffness)
     dt: float | str = "auto"  # [sqrt(d/g~)] or "auto"
     dt_fraction: float = C.DEFAULT_DT_FRACTION  # [-] auto dt = fraction * t_c(smallest pair)
     skin: float = DEFAULT_SKIN  # [d] Verlet skin
@@ -461,9 +461,13 @@ class Numerics(_Section):
 
     def _validate(self) -> None:
         k = self._key
-        _range(k("stiffness"), self.stiffness, 0.0, lo_open=True,
-               meaning="the normal contact stiffness k_n [rho_p g~ d^2]",
-               fix=f"default 5000 pi/6 = {C.DEFAULT_STIFFNESS:.6g}")
+        if isinstance(self.stiffness, str):
+            if self.stiffness != "auto":
+                raise _err(k("stiffness"), self.stiffness, 'must be "auto" or a positive number [rho_p g~ d^2]')
+        else:
+            _range(k("stiffness"), self.stiffness, 0.0, lo_open=True,
+                   meaning="the normal contact stiffness k_n [rho_p g~ d^2]",
+                   fix=f'model_notes value 5000 pi/6 = {C.DEFAULT_STIFFNESS:.6g}, or "auto"')
         if isinstance(self.dt, str):
             if self.dt != "auto":
                 raise _err(k("dt"), self.dt, 'must be "auto" or a positive number [sqrt(d/g~)]')
@@ -478,15 +482,27 @@ class Numerics(_Section):
         _range(k("tangential_stiffness_ratio"), self.tangential_stiffness_ratio, 0.0, 1.0, lo_open=True,
                meaning="k_t/k_n", fix="default 2/7")
 
+    def resolved_stiffness(self, physics: Physics) -> float:
+        """k_n [rho_p g~ d^2]: explicit, or "auto" = max(model_notes 5000 m g~/d, overlap-limited value).
+
+        The overlap-limited value keeps a head-on impact of the largest grain at 2 u* below 4 % d
+        (constants.AUTO_STIFFNESS_*); it exceeds the model_notes value only when u* > ~0.8 sqrt(g~ d).
+        """
+        if self.stiffness != "auto":
+            return float(self.stiffness)
+        return max(C.DEFAULT_STIFFNESS, _timestep.overlap_limited_stiffness(
+            C.AUTO_STIFFNESS_IMPACT_SPEED * physics.u_star, physics.polydispersity, C.AUTO_STIFFNESS_OVERLAP))
+
     def stability_limit(self, physics: Physics) -> float:
         """Largest stable dt [sqrt(d/g~)] of the stiffest contact (two of the smallest grains)."""
-        return _timestep.stability_limit(self.stiffness, physics.restitution,
+        return _timestep.stability_limit(self.resolved_stiffness(physics), physics.restitution,
                                          _timestep.smallest_pair_mass(physics.polydispersity))
 
     def resolved_dt(self, physics: Physics) -> float:
         """The DEM time step [sqrt(d/g~)]: explicit, or dt_fraction * contact time of the smallest pair."""
         if self.dt == "auto":
-            return _timestep.auto_timestep(self.stiffness, physics.restitution, physics.polydispersity,
+            return _timestep.auto_timestep(self.resolved_stiffness(physics), physics.restitution,
+                                           physics.polydispersity,
                                            self.dt_fraction)
         return float(self.dt)
 
@@ -773,6 +789,11 @@ class Scene:
         return self.numerics.resolved_dt(self.physics)
 
     @property
+    def stiffness(self) -> float:
+        """The normal contact stiffness k_n [rho_p g~ d^2] (``numerics.stiffness`` or the automatic one)."""
+        return self.numerics.resolved_stiffness(self.physics)
+
+    @property
     def stability_limit(self) -> float:
         """Largest stable dt [sqrt(d/g~)] of the stiffest contact."""
         return self.numerics.stability_limit(self.physics)
@@ -782,6 +803,7 @@ class Scene:
         p, dm = self.physics, self.domain
         out: dict[str, Any] = {
             "dt": self.dt,
+            "stiffness": self.stiffness,
             "stability_limit": self.stability_limit,
             "n_particles": dm.n_particles_resolved,
             "bed_height_estimate": dm.bed_height_estimate,

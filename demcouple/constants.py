@@ -22,6 +22,12 @@ ADDED_MASS_AUTO_MAX_S = 100.0  # [-] "auto" switches added mass on for s below t
 # --- Contacts (model_notes, "Contacts") ---
 # k_n = 5000 m g/d with m = rho_p pi d^3/6 [T]; in units of rho_p g~ d^2 that is 5000 pi/6.
 DEFAULT_STIFFNESS = 5000.0 * math.pi / 6.0  # [rho_p g~ d^2]
+# numerics.stiffness = "auto": the model_notes value, raised where it would let impacts overlap too much:
+# k_n >= m_max (v_impact / overlap_target)^2 with v_impact = AUTO_STIFFNESS_IMPACT_SPEED * u* (a head-on impact
+# of the largest grain on the bed at that speed then overlaps at most AUTO_STIFFNESS_OVERLAP d). Measured with
+# the default k_n: aeolian s = 2000, Ga = 5, Theta = 0.05 (u* = 10) reached 0.2 d overlaps, i.e. impacts at 1.4 u*.
+AUTO_STIFFNESS_IMPACT_SPEED = 2.0  # [u*]
+AUTO_STIFFNESS_OVERLAP = 0.04  # [d]
 TANGENTIAL_STIFFNESS_RATIO = 2.0 / 7.0  # [-] k_t/k_n (tangential and normal periods match for spheres)
 DEFAULT_RESTITUTION = 0.9  # [-] paper [S]
 DEFAULT_FRICTION = 0.5  # [-] paper [S]

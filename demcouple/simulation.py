@@ -65,7 +65,7 @@ class Simulation:
         self.time = 0.0
         ph, nm = scene.physics, scene.numerics
         self.area = float(scene.domain.area)
-        self.contacts = ContactParameters(nm.stiffness, nm.stiffness * nm.tangential_stiffness_ratio,
+        self.contacts = ContactParameters(scene.stiffness, scene.stiffness * nm.tangential_stiffness_ratio,
                                           ph.restitution, ph.friction)
         self.dem = DEMSystem(state, self.contacts, self.dt, np.array(ph.gravity_vector), nm.skin)
         self.fluid = make_fluid_backend(scene, self.run_dir) if fluid == "auto" else fluid

@@ -82,7 +82,7 @@ def test_defaults_come_from_constants():
     assert p.restitution == C.DEFAULT_RESTITUTION and p.friction == C.DEFAULT_FRICTION
     assert p.polydispersity == C.DEFAULT_POLYDISPERSITY
     n = Numerics()
-    assert n.stiffness == C.DEFAULT_STIFFNESS and n.dt_fraction == C.DEFAULT_DT_FRACTION
+    assert n.stiffness == "auto" and n.dt_fraction == C.DEFAULT_DT_FRACTION
     assert Fluid().kappa == C.KAPPA and Fluid().R_c == C.MIXING_LENGTH_RC
 
 
@@ -100,7 +100,7 @@ def test_particle_counts_and_bed_height():
 def test_auto_dt_and_resolved_dict():
     scene = scene_from_dict(BASE)
     p = scene.physics
-    assert scene.dt == timestep.auto_timestep(C.DEFAULT_STIFFNESS, p.restitution, p.polydispersity,
+    assert scene.dt == timestep.auto_timestep(scene.stiffness, p.restitution, p.polydispersity,
                                               C.DEFAULT_DT_FRACTION)
     d = scene.to_dict()
     json.dumps(d)
@@ -283,3 +283,16 @@ def test_3d_scene_with_target_error_round_trips():
                                   run={"target_rel_error": 0.02, "seed": 7}))
     assert scene_from_dict(tomllib.loads(scene.to_toml())) == scene
     assert "target_rel_error = 0.02" in scene.to_toml()
+
+
+def test_auto_stiffness_keeps_model_notes_value_at_low_u_star_and_raises_it_for_strong_wind():
+    calm = scene_from_dict({**BASE, "physics": {"s": 2.65, "Ga": 50.0, "Theta": 0.05}})
+    assert calm.stiffness == C.DEFAULT_STIFFNESS  # u* = 0.36: the model_notes value is stiff enough
+    windy = scene_from_dict({**BASE, "physics": {"s": 2000.0, "Ga": 5.0, "Theta": 0.05}})
+    k = windy.stiffness
+    m_max = math.pi / 6 * (1 + windy.physics.polydispersity) ** 3
+    # a head-on impact of the largest grain at 2 u* then overlaps AUTO_STIFFNESS_OVERLAP (undamped bound)
+    assert 2 * windy.physics.u_star * math.sqrt(m_max / k) == pytest.approx(C.AUTO_STIFFNESS_OVERLAP)
+    fixed = scene_from_dict({**BASE, "physics": {"s": 2000.0, "Ga": 5.0, "Theta": 0.05},
+                             "numerics": {"stiffness": 1000.0}})
+    assert fixed.stiffness == 1000.0

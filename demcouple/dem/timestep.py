@@ -40,3 +40,12 @@ def stability_limit(stiffness: float, restitution: float, reduced_mass: float) -
 def auto_timestep(stiffness: float, restitution: float, polydispersity: float, fraction: float) -> float:
     """dt = fraction * t_c of the smallest binary pair [sqrt(d/g~)]."""
     return fraction * contact_time(stiffness, restitution, smallest_pair_mass(polydispersity))
+
+
+def overlap_limited_stiffness(impact_speed: float, polydispersity: float, overlap: float) -> float:
+    """k_n [rho_p g~ d^2] for which the largest grain hitting a fixed one at impact_speed overlaps by ``overlap``.
+
+    Undamped bound: delta_max = v sqrt(m/k_n)  =>  k_n = m (v/delta)^2, m = pi (1 + p)^3 / 6.
+    """
+    mass_max = math.pi / 6.0 * (1.0 + polydispersity) ** 3
+    return mass_max * (impact_speed / overlap) ** 2
