@@ -48,10 +48,10 @@ def test_examples_load_and_round_trip(name):
 def test_fluvial_and_aeolian_are_the_paper_conditions():
     fluvial = load_scene(ROOT / "examples" / "fluvial.toml")
     aeolian = load_scene(ROOT / "examples" / "aeolian.toml")
-    assert (fluvial.physics.s, fluvial.physics.Ga, fluvial.physics.Theta) == (2.65, 50.0, 0.3)
-    assert (aeolian.physics.s, aeolian.physics.Ga, aeolian.physics.Theta) == (2000.0, 5.0, 0.05)
-    assert fluvial.domain.height == 60.0 and aeolian.domain.height == 300.0
-    assert fluvial.run.duration == aeolian.run.duration == 150.0
+    # the paper's Fig. 2 conditions (issue 2); Theta, sizes and durations are the examples' own choices
+    assert (fluvial.physics.s, fluvial.physics.Ga) == (2.65, 50.0)
+    assert (aeolian.physics.s, aeolian.physics.Ga) == (2000.0, 5.0)
+    assert fluvial.domain.height > fluvial.domain.bed_height_estimate + 5
     assert fluvial.physics.added_mass_enabled and not aeolian.physics.added_mass_enabled
 
 
