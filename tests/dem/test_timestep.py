@@ -1,0 +1,86 @@
+"""Time-step helpers: damping ratio, contact time, and the stability limit of the actual integrator."""
+import math
+
+import numpy as np
+import pytest
+
+from demcouple.dem.system import ContactParameters, DEMSystem
+from demcouple.dem.timestep import auto_timestep, contact_time, damping_ratio, stability_limit
+from demcouple.state import Box, ParticleState
+
+K_N = 5000.0 * math.pi / 6.0
+MASS = math.pi / 6.0
+
+
+@pytest.mark.parametrize("e", [0.05, 0.3, 0.5, 0.9, 0.99, 0.999999])
+def test_damping_ratio_inverts_restitution(e):
+    z = damping_ratio(e)
+    assert 0.0 < z < 1.0
+    assert math.exp(-math.pi * z / math.sqrt(1.0 - z * z)) == pytest.approx(e, rel=1e-12)
+
+
+def test_damping_ratio_of_elastic_contact_is_zero():
+    assert damping_ratio(1.0) == 0.0
+
+
+def test_contact_time_and_auto_timestep():
+    assert contact_time(K_N, 1.0, MASS) == pytest.approx(math.pi * math.sqrt(MASS / K_N), rel=1e-14)
+    dt = auto_timestep(K_N, 0.9, 0.2, 1.0 / 20.0)
+    m_small = 0.5 * MASS * 0.8**3
+    assert dt == pytest.approx(contact_time(K_N, 0.9, m_small) / 20.0, rel=1e-14)
+    assert dt < stability_limit(K_N, 0.9, m_small) / 10.0
+
+
+def oscillator_amplitude(e, dt_factor, n_periods=60):
+    """A grain resting on a glued grain (reduced mass m), gravity on, kicked by 1e-4 d of overlap; returns the
+    largest |overlap - rest overlap| over the last period relative to the kick (grows when unstable)."""
+    dt = dt_factor * stability_limit(K_N, e, MASS)
+    rest = MASS / K_N
+    pos = [[2.0, 0.0, 0.5], [2.0, 0.0, 1.5 - rest - 1e-4]]
+    state = ParticleState.from_arrays(pos, [0.5, 0.5], [1, 0], Box(10.0, 0.0, 1e6))
+    system = DEMSystem(state, ContactParameters(K_N, 2.0 / 7.0 * K_N, e, 0.5), dt, np.array([0.0, 0.0, -1.0]),
+                       0.1)
+    period = 2.0 * math.pi * math.sqrt(MASS / K_N)
+    n = int(n_periods * period / dt)
+    dev = []
+    for _ in range(n):
+        system.step()
+        dev.append(abs(1.5 - state.position[1, 2] - rest))  # overlap - rest (negative when airborne)
+        if not np.isfinite(state.position[1, 2]) or state.position[1, 2] > 1e3:
+            return np.inf
+    return max(dev[-int(period / dt) - 2:]) / 1e-4
+
+
+@pytest.mark.parametrize("e", [1.0, 0.9, 0.5])
+def test_stability_limit_separates_stable_from_unstable(e):
+    """dt = 0.98 x the limit stays bounded, 1.02 x blows up (a stiff contact oscillator).
+
+    For e < 1 this fails with the current core: stability_limit returns 2 (sqrt(1 + zeta^2) - zeta)/omega_0,
+    the bound for a dashpot fed the half-step velocity, but the contacts use the predicted velocity
+    v + dt a(t), whose amplification polynomial lambda^3 - (2 - h^2 - 3 h zeta) lambda^2 + (1 - 4 h zeta)
+    lambda - h zeta (h = omega_0 dt) crosses lambda = -1 at h = 2 (sqrt(1 + 4 zeta^2) - 2 zeta): 1.871 vs
+    1.934 for e = 0.9, 1.316 vs 1.615 for e = 0.5.
+    """
+    assert oscillator_amplitude(e, 0.98) < 1.5
+    assert oscillator_amplitude(e, 1.02) > 10.0
+
+
+@pytest.mark.parametrize("e", [0.9, 0.5, 0.1])
+def test_stability_limit_matches_the_amplification_matrix(e):
+    """The integrator's 1-D amplification matrix (x, v, a) -> next, written from integrators.py."""
+    z = damping_ratio(e)
+
+    def spectral_radius(h):
+        m = np.zeros((3, 3))
+        for k in range(3):
+            x, v, a = np.eye(3)[k]
+            v_half = v + 0.5 * h * a
+            x1 = x + h * v_half
+            v_pred = v_half + 0.5 * h * a
+            a1 = -x1 - 2.0 * z * v_pred
+            m[:, k] = [x1, v_half + 0.5 * h * a1, a1]
+        return np.abs(np.linalg.eigvals(m)).max()
+
+    h = stability_limit(1.0, e, 1.0)
+    assert spectral_radius(0.99 * h) <= 1.0 + 1e-12
+    assert spectral_radius(1.01 * h) > 1.0
