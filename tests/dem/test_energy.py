@@ -77,30 +77,49 @@ def test_energy_conserved_1e5_steps():
     assert drift < 1e-4
 
 
-def collision_error(frac):
-    """Head-on e = 1 collision of unequal grains (d = 1 and 0.8), dt = frac t_c, onset aligned with a step
-    (the gap is crossed in exactly 10 steps) so that only the integration error remains."""
+E_COLL = 0.5
+
+
+def collision_error(frac, e_coll=None):
+    """Head-on collision of unequal grains (d = 1 and 0.8), dt = frac t_c, the contact starting half-way
+    through a step (gap crossed in 10.5 steps). Onsets or ends within round-off of a step boundary are avoided on
+    purpose: there the dashpot acts for a whole extra step, an O(dt) error (see test_collisions)."""
     m1, m2 = math.pi / 6.0, math.pi / 6.0 * 0.8**3
     t_c = contact_time(K_N, 1.0, m1 * m2 / (m1 + m2))
     dt = frac * t_c
     v1, v2 = 0.6, -0.4
-    gap = 10 * dt * (v1 - v2)
+    gap = 10.5 * dt * (v1 - v2)
     pos = [[10.0, 0.0, 5.0], [10.9 + gap, 0.0, 5.0]]
     state = ParticleState.from_arrays(pos, [0.5, 0.4], [0, 0], Box(40.0, 0.0, 20.0),
                                       velocity=[[v1, 0, 0], [v2, 0, 0]])
-    system = DEMSystem(state, ContactParameters(K_N, 2.0 / 7.0 * K_N, 0.5, 0.0), dt, np.zeros(3), 0.1)
+    system = DEMSystem(state, ContactParameters(K_N, 2.0 / 7.0 * K_N, E_COLL if e_coll is None else e_coll, 0.0), dt,
+                       np.zeros(3), 0.1)
     for _ in range(int(1.5 / frac) + 15):
         system.step()
-    want = oracles.head_on_velocities(m1, m2, v1, v2, 0.5)
+    want = oracles.head_on_velocities(m1, m2, v1, v2, E_COLL if e_coll is None else e_coll)
     return abs(state.velocity[0, 0] - want[0]) + abs(state.velocity[1, 0] - want[1])
 
 
-def test_second_order_convergence_of_collision_outcome():
-    """e = 0.5 (dashpot on, predicted velocities): final velocities vs the closed form, dt = t_c/20..t_c/80."""
-    fracs = np.array([1 / 20, 1 / 40, 1 / 80])
+def test_convergence_of_undamped_collision_outcome():
+    """e = 1: final velocities vs the elastic closed form, dt = t_c/20 ... t_c/160. Observed order 4.0 (the
+    O(dt^2) terms of the symmetric onset and release cancel when both fall mid-step); asserted >= 1.7."""
+    fracs = np.array([1 / 20, 1 / 40, 1 / 80, 1 / 160])
+    err = np.array([collision_error(f, 1.0) for f in fracs])
+    order = np.diff(np.log(err)) / np.diff(np.log(fracs))
+    assert np.all(order >= 1.7), (order, err)
+
+
+def test_second_order_convergence_of_damped_collision_outcome():
+    """e = 0.5 (dashpot, predicted velocities): final velocities vs the closed form, dt = t_c/20 ... t_c/160,
+    every successive observed order in [1.7, 2.5].
+
+    Fails with the current core: errors 1.0e-2, 1.8e-3, 9.4e-4, 7.2e-4 (orders 2.5, 0.96, 0.38): the release
+    of a damped contact (overlap back to 0 while the dashpot pulls) costs an O(dt) impulse error that depends
+    on where the release falls within a step (see the report of issue 2)."""
+    fracs = np.array([1 / 20, 1 / 40, 1 / 80, 1 / 160])
     err = np.array([collision_error(f) for f in fracs])
-    order = np.polyfit(np.log(fracs), np.log(err), 1)[0]
-    assert 1.7 <= order <= 2.5, (order, err)
+    order = np.diff(np.log(err)) / np.diff(np.log(fracs))
+    assert np.all((order >= 1.7) & (order <= 2.5)), (order, err)
 
 
 def test_energy_drift_at_the_automatic_dt_is_bounded():

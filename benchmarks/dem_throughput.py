@@ -1,0 +1,351 @@
+"""DEM throughput benchmark (issue 2): particle-steps per second per core on sheared, settled beds.
+
+(a) the paper's quasi-2D bed (10^4 grains, 1181 d long, ~8.5 layers) and a 3D bed of similar size, sheared by a
+    Stokes drag towards a linear shear profile above the bed (the agitation of ../shared/bench/liggghts_q2d);
+    per-kernel profile of the quasi-2D case;
+(b) cost growth from 10^3 to 10^5 grains (quasi-2D beds of length N/8.5, tiled from the settled beds);
+(c) the stored LIGGGHTS bed (/work/shared/bench/liggghts_q2d, SI -> internal units d = 1 mm, rho = 2650,
+    g = 9.81) as a 3D periodic scene with the same contact constants and dt, and LIGGGHTS itself on it when
+    `liggghts` is on PATH (ratio printed).
+
+Usage: python benchmarks/dem_throughput.py [--quick] [--cache DIR] [--threads N] [--no-liggghts]
+Settled beds are cached (npz) in --cache (default /tmp/demcouple_bench_cache). Numba compile time is measured
+on a tiny system first and reported separately; every timed loop starts after a warm-up.
+Kernels are serial unless DEMCOUPLE_THREADS > 1 (demcouple/_jit.py); --threads N sets it before import.
+"per core" = rate / threads used. The last line is `particle_steps_per_s_per_core: <rate>` (quasi-2D bed).
+"""
+from __future__ import annotations
+
+import argparse
+import gzip
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+LIGGGHTS_DIR = Path("/work/shared/bench/liggghts_q2d")
+
+
+def parse():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="small beds and short runs (a smoke test)")
+    p.add_argument("--cache", default="/tmp/demcouple_bench_cache", help="folder for settled beds")
+    p.add_argument("--threads", type=int, default=1, help="DEMCOUPLE_THREADS for this run (default 1)")
+    p.add_argument("--no-liggghts", action="store_true", help="skip running LIGGGHTS itself")
+    p.add_argument("--skip-scaling", action="store_true")
+    return p.parse_args()
+
+
+ARGS = parse() if __name__ == "__main__" else None
+if ARGS is not None and ARGS.threads > 1:
+    os.environ["DEMCOUPLE_THREADS"] = str(ARGS.threads)
+
+import numba  # noqa: E402
+
+from demcouple import _jit  # noqa: E402
+from demcouple._jit import jit  # noqa: E402
+from demcouple.dem import contact_kernels, integrators, walls  # noqa: E402
+from demcouple.dem.system import ContactParameters, DEMSystem  # noqa: E402
+from demcouple.dem.timestep import auto_timestep  # noqa: E402
+from demcouple.state import Box, ParticleState  # noqa: E402
+
+K_N = 5000.0 * math.pi / 6.0  # model_notes default [rho_p g~ d^2]
+E, MU, POLY = 0.9, 0.5, 0.2
+SKIN = 0.1
+
+
+@jit
+def shear_drag(position, velocity, mass, fixed, tau, rate, z0, force):
+    """force_i += (m_i / tau) (U(z_i) e_x - v_i), U = rate (z - z0) above z0 (mobile grains only)."""
+    for i in range(position.shape[0]):
+        if fixed[i] != 0:
+            continue
+        c = mass[i] / tau
+        z = position[i, 2]
+        u = rate * (z - z0) if z > z0 else 0.0
+        force[i, 0] += c * (u - velocity[i, 0])
+        force[i, 1] -= c * velocity[i, 1]
+        force[i, 2] -= c * velocity[i, 2]
+
+
+def threads_used() -> int:
+    return numba.get_num_threads() if _jit.PARALLEL else 1
+
+
+# ------------------------------------------------------------------ beds
+def make_bed(n, length, width, seed):
+    """Glued rough layer (spacing 1 d, random heights) and n grains on a loose lattice above it."""
+    rng = np.random.default_rng(seed)
+    if width > 0:
+        gx, gy = np.meshgrid(np.arange(int(length)) + 0.5, np.arange(int(width)) + 0.5, indexing="ij")
+        glued = np.column_stack([gx.ravel(), gy.ravel(), rng.uniform(0.3, 0.55, gx.size)])
+        nxl, nyl = int(length / 1.15), int(width / 1.15)
+    else:
+        gx = np.arange(int(length)) + 0.5
+        glued = np.column_stack([gx, np.zeros_like(gx), rng.uniform(0.3, 0.55, gx.size)])
+        nxl, nyl = int(length / 1.15), 1
+    k = np.arange(n)
+    layer, kk = k // (nxl * nyl), k % (nxl * nyl)
+    x = (kk % nxl) * (length / nxl) + 0.5 + rng.uniform(-0.05, 0.05, n)
+    y = (kk // nxl) * (width / nyl) + 0.5 + rng.uniform(-0.05, 0.05, n) if width > 0 else np.zeros(n)
+    z = 1.7 + 1.15 * layer
+    pos = np.vstack([glued, np.column_stack([x, y, z])])
+    radius = np.concatenate([0.5 * rng.uniform(1 - POLY, 1 + POLY, len(glued)),
+                             0.5 * rng.uniform(1 - POLY, 1 + POLY, n)])
+    fixed = np.r_[np.ones(len(glued)), np.zeros(n)].astype(np.uint8)
+    return pos, radius, fixed
+
+
+def settled_bed(n, length, width, cache: Path, seed=1):
+    """Pour (e = 0.5) and damp to rest; cached as npz. Returns (position, radius, fixed, box)."""
+    cache.mkdir(parents=True, exist_ok=True)
+    f = cache / f"bed_n{n}_L{length:g}_W{width:g}_s{seed}.npz"
+    box = Box(float(length), float(width), 1000.0)
+    if f.exists():
+        d = np.load(f)
+        return d["position"], d["radius"], d["fixed"], box
+    t0 = time.perf_counter()
+    pos, radius, fixed = make_bed(n, length, width, seed)
+    state = ParticleState.from_arrays(pos, radius, fixed, box)
+    dt = auto_timestep(K_N, 0.5, POLY, 1 / 20)
+    system = DEMSystem(state, ContactParameters(K_N, 2 / 7 * K_N, 0.5, MU), dt, np.array([0, 0, -1.0]), 0.2)
+    n_fall = int(math.sqrt(2.0 * pos[:, 2].max()) / dt) + 2000
+    relax = 1.0 - dt / 0.3
+    for step in range(n_fall + 20000):
+        system.step()
+        if step > n_fall:
+            state.velocity *= relax
+            state.omega *= relax
+            if step % 500 == 0 and state.kinetic_energy() / state.n_mobile < 1e-7:
+                break
+    np.savez(f, position=state.position, radius=state.radius, fixed=state.fixed)
+    print(f"  (settled {n} grains in {time.perf_counter() - t0:.0f} s, {step} steps; cached in {f})", flush=True)
+    return state.position, state.radius, state.fixed, box
+
+
+def tile(pos, radius, fixed, box, times):
+    """Repeat a periodic quasi-2D bed `times` times along x."""
+    shifts = np.repeat(np.arange(times), len(radius)) * box.length
+    p = np.tile(pos, (times, 1))
+    p[:, 0] += shifts
+    return p, np.tile(radius, times), np.tile(fixed, times), Box(box.length * times, box.width, box.height)
+
+
+# ------------------------------------------------------------------ timing
+class Agitated:
+    """A DEMSystem with the Stokes shear drag applied between step_positions and step_velocities."""
+
+    def __init__(self, pos, radius, fixed, box, k_n=K_N, dt=None, tau=5.0, rate=1.5, z0=None, seed=2,
+                 velocity=None, skin=SKIN):
+        state = ParticleState.from_arrays(pos, radius, fixed, box, velocity=velocity)
+        if velocity is None:  # random initial agitation of the upper grains
+            rng = np.random.default_rng(seed)
+            top = np.percentile(pos[fixed == 0, 2], 90)
+            upper = (fixed == 0) & (pos[:, 2] > top - 2.0)
+            state.velocity[upper] = rng.normal(0.0, 0.3, (upper.sum(), 3))
+            if box.width == 0:
+                state.velocity[:, 1] = 0.0
+        self.dt = auto_timestep(k_n, E, POLY, 1 / 20) if dt is None else dt
+        self.system = DEMSystem(state, ContactParameters(k_n, 2 / 7 * k_n, E, MU), self.dt,
+                                np.array([0.0, 0.0, -1.0]), skin)
+        self.tau, self.rate = tau, rate
+        self.z0 = np.percentile(pos[fixed == 0, 2], 90) - 1.0 if z0 is None else z0
+
+    def step(self, n):
+        sy = self.system
+        s = sy.state
+        for _ in range(n):
+            sy.step_positions()
+            shear_drag(s.position, s.velocity, s.mass, s.fixed, self.tau, self.rate, self.z0, s.force)
+            sy.step_velocities()
+
+    def timed(self, n_warm, n_steps):
+        self.step(n_warm)
+        b0 = self.system.neighbors.n_builds
+        t0 = time.perf_counter()
+        self.step(n_steps)
+        wall = time.perf_counter() - t0
+        s = self.system.state
+        return {"N": s.n_mobile, "steps": n_steps, "wall": wall, "steps_per_s": n_steps / wall,
+                "pps": s.n_mobile * n_steps / wall, "pps_core": s.n_mobile * n_steps / wall / threads_used(),
+                "contacts_per_particle": self.system.n_contacts() / s.n_mobile, "dt": self.dt,
+                "rebuild_every": n_steps / max(self.system.neighbors.n_builds - b0, 1)}
+
+
+def profile(ag: Agitated, n_steps):
+    """Per-kernel wall time of the same step, calling the kernels one by one (as DEMSystem does)."""
+    sy = ag.system
+    s, c, nl = sy.state, sy.contacts, sy.neighbors
+    box = s.box
+    t = dict.fromkeys(["kick_drift", "rebuild check", "neighbour build", "pair forces", "gather", "wall",
+                       "shear drag", "kick"], 0.0)
+    clock = time.perf_counter
+    for _ in range(n_steps):
+        t0 = clock()
+        integrators.kick_drift(s.position, s.velocity, s.omega, s.force, s.torque, s.mass, s.inv_mass,
+                               s.inv_inertia, s.fixed, sy.gravity, sy.dt, box.length, box.width, box.height,
+                               s.radius, sy.velocity_predicted, sy.omega_predicted)
+        t1 = clock()
+        rebuild = nl.needs_rebuild(s)
+        t2 = clock()
+        if rebuild:
+            nl.build(s)
+        t3 = clock()
+        contact_kernels.compute_pair_forces(s.position, sy.velocity_predicted, sy.omega_predicted, s.radius,
+                                            s.inv_mass, nl.row_start, nl.pair_j, nl.spring, nl.length, nl.width,
+                                            sy.dt, c.stiffness, c.tangential_stiffness, c.zeta, c.friction,
+                                            nl.pair_force, nl.pair_lever, nl.pair_overlap)
+        t4 = clock()
+        contact_kernels.gather_pair_forces(s.radius, nl.row_start, nl.col_start, nl.col_pair, nl.pair_force,
+                                           nl.pair_lever, s.force, s.torque)
+        t5 = clock()
+        walls.add_bottom_wall_forces(s.position, sy.velocity_predicted, sy.omega_predicted, s.radius, s.inv_mass,
+                                     s.fixed, sy.wall_spring, sy.dt, c.stiffness, c.tangential_stiffness, c.zeta,
+                                     c.friction, s.force, s.torque, sy.wall_overlap)
+        t6 = clock()
+        shear_drag(s.position, s.velocity, s.mass, s.fixed, ag.tau, ag.rate, ag.z0, s.force)
+        t7 = clock()
+        sy.step_velocities()
+        t8 = clock()
+        for k, a, b in zip(t, (t0, t1, t2, t3, t4, t5, t6, t7), (t1, t2, t3, t4, t5, t6, t7, t8)):
+            t[k] += b - a
+    total = sum(t.values())
+    print(f"  per-kernel profile, quasi-2D bed, {n_steps} steps, {nl.n_pairs / s.n:.2f} listed pairs/grain:")
+    for k, v in t.items():
+        print(f"    {k:16s} {1e6 * v / n_steps:9.1f} us/step  {100 * v / total:5.1f} %")
+    print(f"    {'total':16s} {1e6 * total / n_steps:9.1f} us/step")
+
+
+# ------------------------------------------------------------------ LIGGGHTS scene
+D_SI, RHO_SI, G_SI = 1e-3, 2650.0, 9.81
+T_UNIT = math.sqrt(D_SI / G_SI)  # [s]
+V_UNIT = math.sqrt(G_SI * D_SI)  # [m/s]
+F_UNIT = RHO_SI * D_SI**3 * G_SI  # [N]
+
+
+def load_liggghts_bed():
+    """bench_q2d.data.gz (id type diameter density x y z; Velocities: id vx vy vz wx wy wz) -> internal units."""
+    lines = gzip.open(LIGGGHTS_DIR / "bench_q2d.data.gz", "rt").read().splitlines()
+    box = {}
+    for ln in lines[:20]:
+        parts = ln.split()
+        if len(parts) == 4 and parts[2].endswith("lo"):
+            box[parts[2][0]] = (float(parts[0]), float(parts[1]))
+    a = lines.index("Atoms")
+    v = lines.index("Velocities")
+    atoms = np.array([ln.split()[:7] for ln in lines[a + 1:v] if ln.strip()], dtype=float)
+    vels = np.array([ln.split()[:7] for ln in lines[v + 1:] if ln.strip()], dtype=float)
+    atoms = atoms[np.argsort(atoms[:, 0])]
+    vels = vels[np.argsort(vels[:, 0])]
+    assert np.array_equal(atoms[:, 0], vels[:, 0])
+    pos = atoms[:, 4:7] / D_SI
+    pos[:, 0] -= box["x"][0] / D_SI
+    pos[:, 1] -= box["y"][0] / D_SI
+    radius = 0.5 * atoms[:, 2] / D_SI
+    fixed = (atoms[:, 1] == 2).astype(np.uint8)
+    vel = vels[:, 1:4] / V_UNIT
+    vel[fixed != 0] = 0.0
+    b = Box((box["x"][1] - box["x"][0]) / D_SI, (box["y"][1] - box["y"][0]) / D_SI, (box["z"][1] - box["z"][0]) / D_SI)
+    return pos, radius, fixed, b, vel
+
+
+def run_liggghts(steps):
+    if shutil.which("liggghts") is None:
+        return None
+    out = subprocess.run(["bash", str(LIGGGHTS_DIR / "run.sh"), str(steps)], capture_output=True, text=True)
+    for ln in out.stdout.splitlines()[::-1]:
+        if ln.startswith("liggghts_particle_steps_per_s:"):
+            return float(ln.split(":")[1])
+    print("  liggghts failed:", out.stderr[-500:])
+    return None
+
+
+# ------------------------------------------------------------------ main
+def row(name, r):
+    print(f"{name:34s} {r['N']:8d} {r['steps']:6d} {r['steps_per_s']:9.1f} {r['pps']:11.3e} {r['pps_core']:11.3e} "
+          f"{r['contacts_per_particle']:6.2f} {r['dt']:9.3e} {r['rebuild_every']:8.1f}", flush=True)
+
+
+def header():
+    print(f"{'case':34s} {'N_mob':>8s} {'steps':>6s} {'steps/s':>9s} {'p-steps/s':>11s} {'p-st/s/core':>11s} "
+          f"{'Z_c':>6s} {'dt':>9s} {'rebuild':>8s}")
+
+
+def main():
+    args = ARGS
+    cache = Path(args.cache)
+    quick = args.quick
+    print(f"numba {numba.__version__}, kernels {'parallel' if _jit.PARALLEL else 'serial'}, "
+          f"threads used {threads_used()} (per core = rate / threads), machine cores {os.cpu_count()}")
+    # --- compile time (tiny system, not in any timed part)
+    t0 = time.perf_counter()
+    p, r, f = make_bed(40, 20.0, 0.0, 0)
+    Agitated(p, r, f, Box(20.0, 0.0, 100.0)).step(3)
+    p, r, f = make_bed(60, 5.0, 5.0, 0)
+    Agitated(p, r, f, Box(5.0, 5.0, 100.0)).step(3)
+    print(f"numba compile/cache-load time (excluded from timings): {time.perf_counter() - t0:.2f} s", flush=True)
+
+    n_q2d, l_q2d = (1000, 118.1) if quick else (10_000, 1181.0)
+    n_3d, l_3d, w_3d = (1000, 20.0, 6.0) if quick else (10_000, 60.0, 20.0)
+    n_warm, n_steps = (100, 300) if quick else (300, 2000)
+    print("settling / loading beds ...", flush=True)
+    bed_q2d = settled_bed(n_q2d, l_q2d, 0.0, cache)
+    bed_3d = settled_bed(n_3d, l_3d, w_3d, cache)
+
+    print("\n(a) sheared settled beds (Stokes drag towards U = 1.5 (z - z0) above z0 = top - 1, tau = 5)")
+    header()
+    ag = Agitated(*bed_q2d)
+    r_q2d = ag.timed(n_warm, n_steps)
+    row(f"quasi-2D {l_q2d:g} d", r_q2d)
+    r_3d = Agitated(*bed_3d).timed(n_warm, n_steps // 2)
+    row(f"3D {l_3d:g} x {w_3d:g} d", r_3d)
+    profile(ag, 200 if not quick else 50)
+
+    if not args.skip_scaling:
+        print("\n(b) cost growth, quasi-2D beds of length N/8.5 (10^3 settled, larger ones tiled from 10^4)")
+        header()
+        small = settled_bed(1000, 118.1, 0.0, cache)
+        sizes = [(small, 1), (bed_q2d, 1)] if quick else [(small, 1), (bed_q2d, 1), (bed_q2d, 3), (bed_q2d, 10)]
+        base = None
+        rates = []
+        for bed, times in sizes:
+            b = tile(*bed, times) if times > 1 else bed
+            n_mob = int(np.count_nonzero(b[2] == 0))
+            steps = int(np.clip(2e7 / n_mob, 100, 4000)) if not quick else 200
+            r = Agitated(*b).timed(min(200, steps // 4), steps)
+            rates.append(r["pps"])
+            base = base or r["pps"]
+            row(f"N = {n_mob}", r)
+        print(f"  p-steps/s relative to the smallest bed: {', '.join(f'{x / rates[0]:.2f}' for x in rates)}")
+
+    print("\n(c) the LIGGGHTS bed (/work/shared/bench/liggghts_q2d) as a 3D periodic scene")
+    pos, radius, fixed, box, vel = load_liggghts_bed()
+    k_si = 1000.0
+    k_int = k_si / (F_UNIT / D_SI)
+    dt_int = 4e-6 / T_UNIT
+    tau_int = (RHO_SI * math.pi / 6 * D_SI**3 / 2.7750735e-5) / T_UNIT  # m / c_d
+    ag_l = Agitated(pos, radius, fixed, box, k_n=k_int, dt=dt_int, tau=tau_int, rate=150.0 * T_UNIT, z0=6.15,
+                    velocity=vel, skin=0.1)
+    print(f"  k_n = 1000 N/m = {k_int:.1f} rho g d^2, dt = 4e-6 s = {dt_int:.4e} sqrt(d/g), c = m/{tau_int:.3f}, "
+          f"S = {150 * T_UNIT:.4f}, box {box.length:g} x {box.width:g} x {box.height:g} d")
+    header()
+    steps_l = 400 if quick else 4000
+    r_l = ag_l.timed(500 if not quick else 100, steps_l)
+    row("LIGGGHTS bed, demcouple", r_l)
+    lig = None if args.no_liggghts else run_liggghts(steps_l)
+    if lig is not None:
+        print(f"  LIGGGHTS 3.8 serial, same run: {lig:.3e} particle-steps/s; demcouple / LIGGGHTS per core = "
+              f"{r_l['pps_core'] / lig:.2f}")
+    else:
+        print("  LIGGGHTS not run (not on PATH or --no-liggghts)")
+    print(f"particle_steps_per_s_per_core: {r_q2d['pps_core']:.4g}")
+
+
+if __name__ == "__main__":
+    main()
