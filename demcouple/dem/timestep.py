@@ -20,21 +20,23 @@ def smallest_pair_mass(polydispersity: float) -> float:
 
 
 def contact_time(stiffness: float, restitution: float, reduced_mass: float) -> float:
-    """Binary contact duration t_c = pi / omega_d [sqrt(d/g~)], omega_d = omega_0 sqrt(1 - zeta^2)."""
+    """Half period t_c = pi / omega_d [sqrt(d/g~)], omega_d = omega_0 sqrt(1 - zeta^2): the usual contact-time
+    scale for choosing dt (the clipped contact ends slightly earlier, when the force vanishes)."""
     omega_0 = math.sqrt(stiffness / reduced_mass)
     zeta = damping_ratio(restitution)
     return math.pi / (omega_0 * math.sqrt(1.0 - zeta**2))
 
 
 def stability_limit(stiffness: float, restitution: float, reduced_mass: float) -> float:
-    """Largest stable dt [sqrt(d/g~)] of velocity Verlet for a damped linear spring.
+    """Largest stable dt [sqrt(d/g~)] of the integrator for a damped linear spring.
 
-    For an undamped spring the bound is 2/omega_0; damping lowers it to
-    2 (sqrt(1 + zeta^2) - zeta)/omega_0 (the root of the amplification polynomial).
+    The dashpot sees the predicted velocity v + dt a(t) (dem/integrators.py); the amplification polynomial
+    lambda^3 - (2 - h^2 - 3 h zeta) lambda^2 + (1 - 4 h zeta) lambda - h zeta, h = omega_0 dt, has a root
+    crossing -1 at h = 2 (sqrt(1 + 4 zeta^2) - 2 zeta) (2/omega_0 undamped).
     """
     omega_0 = math.sqrt(stiffness / reduced_mass)
     zeta = damping_ratio(restitution)
-    return 2.0 * (math.sqrt(1.0 + zeta**2) - zeta) / omega_0
+    return 2.0 * (math.sqrt(1.0 + 4.0 * zeta**2) - 2.0 * zeta) / omega_0
 
 
 def auto_timestep(stiffness: float, restitution: float, polydispersity: float, fraction: float) -> float:

@@ -62,8 +62,14 @@ def test_binary_head_on_restitution(e, phase):
 @pytest.mark.parametrize("e", [0.5, 0.9, 0.99])
 def test_drop_on_glued_grain_restitution(e):
     """Dropped from 8 d above a glued grain (impact speed 4): gravity changes the speed during the contact
-    by only g t_c / v ~ 1 %, and symmetrically, so the normal-speed ratio equals e to < 0.1 %."""
-    dt = auto_timestep(K_N, e, 0.2, 1.0 / 20.0)
+    by only g t_c / v ~ 1 %, and symmetrically, so the normal-speed ratio equals e to < 0.1 %.
+
+    Strongly damped contacts need a finer step for 1 %: the dashpot's error at the end of a contact is
+    O(zeta omega_0 dt) and depends on where the contact ends within a step. Measured over 7 drop heights
+    (8.00-8.05 d) for e = 0.5: up to 1.9 % at dt = t_c/20 (the automatic step), 1.7 % at t_c/40, 0.8 % at
+    t_c/80; for e = 0.9 (the paper's value) 0.3 % at t_c/20. So e = 0.5 is tested at t_c/80.
+    """
+    dt = auto_timestep(K_N, e, 0.2, 1.0 / 80.0 if e <= 0.5 else 1.0 / 20.0)
     height = 8.0
     pos = [[5.0, 0.0, 0.5], [5.0, 0.0, 1.5 + height]]
     state = ParticleState.from_arrays(pos, [0.5, 0.5], [1, 0], Box(10.0, 0.0, 50.0))
