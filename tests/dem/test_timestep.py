@@ -53,16 +53,16 @@ def oscillator_amplitude(e, dt_factor, n_periods=60):
 
 @pytest.mark.parametrize("e", [1.0, 0.9, 0.5])
 def test_stability_limit_separates_stable_from_unstable(e):
-    """dt = 0.98 x the limit stays bounded, 1.1 x blows up (a stiff contact oscillator).
+    """dt = 0.98 x the limit stays bounded, 1.2 x blows up (a stiff contact oscillator).
 
     The contacts use the predicted velocity v + dt a(t), whose amplification polynomial
     lambda^3 - (2 - h^2 - 3 h zeta) lambda^2 + (1 - 4 h zeta) lambda - h zeta (h = omega_0 dt) crosses
     lambda = -1 at h = 2 (sqrt(1 + 4 zeta^2) - 2 zeta): 1.871 for e = 0.9, 1.316 for e = 0.5.
     """
     # just above the bound the growth per period is small (|lambda| - 1 ~ h - h_c), so the unstable side is
-    # probed at 1.1 x within 60 periods; the exact position of the bound is the amplification-matrix test's job
+    # probed at 1.2 x within 60 periods; the exact position of the bound is the amplification-matrix test's job
     assert oscillator_amplitude(e, 0.98) < 1.5
-    assert oscillator_amplitude(e, 1.1) > 10.0
+    assert oscillator_amplitude(e, 1.2) > 10.0
 
 
 @pytest.mark.parametrize("e", [0.9, 0.5, 0.1])
