@@ -164,9 +164,12 @@ def _run(scene, out: Path, resume: bool, args, log) -> int:
             restore(sim, meta, arrays)
         except CheckpointError as exc:
             return _error(str(exc))
-        sim.open_outputs(counts=meta["counts"])
-    else:
-        sim.open_outputs()
+    from demcouple.io.hdf5 import RunFileError
+
+    try:
+        sim.open_outputs(counts=meta["counts"] if resume else None)
+    except RunFileError as exc:  # run.h5 missing, unreadable, short, or still being written by another run
+        return _error(str(exc))
     sim.progress = ProgressBar(scene.run.duration, enabled=False if args.quiet else None)
 
     def on_signal(signum, frame):

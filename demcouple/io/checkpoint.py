@@ -13,7 +13,7 @@ import hashlib
 import json
 import logging
 import os
-import zipfile
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -75,20 +75,58 @@ def save_checkpoint(sim, path=None) -> Path:
         fh.flush()
         os.fsync(fh.fileno())
     if path.exists():
-        os.replace(path, path.with_name(PREVIOUS_NAME))
+        # keep the old one as the previous checkpoint without a moment where PATH is missing: hard link it
+        # under a temporary name, rename that over PREVIOUS_NAME, then rename the new file over PATH
+        prev_tmp = path.with_name(PREVIOUS_NAME + f".tmp{os.getpid()}")
+        if prev_tmp.exists():
+            prev_tmp.unlink()
+        try:
+            os.link(path, prev_tmp)
+        except OSError:  # no hard links on this file system
+            shutil.copyfile(path, prev_tmp)
+        os.replace(prev_tmp, path.with_name(PREVIOUS_NAME))
     os.replace(tmp, path)
+    _fsync_dir(path.parent)
     return path
 
 
+def _fsync_dir(folder: Path) -> None:
+    """Make the renames durable (best effort: not every platform can open a folder)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+REQUIRED_META = ("fingerprint", "step", "time", "last_boundary_step", "t_steady", "warned", "wall_seconds",
+                 "dem_seconds", "fluid_seconds", "coupling_seconds", "schedules", "counts", "n_particles")
+REQUIRED_ARRAYS = ("position", "velocity", "omega", "force", "torque", "radius", "fixed", "wall_spring",
+                   "history_i", "history_j", "history_spring") + tuple("series_" + name for name in TIMESERIES)
+
+
 def _read(path: Path) -> tuple[dict, dict]:
+    """(meta, arrays) of one checkpoint file, every array read (so a damaged member is found now)."""
     try:
         with np.load(path, allow_pickle=False) as f:
             meta = json.loads(str(f["meta"]))
             arrays = {k: f[k] for k in f.files if k != "meta"}
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+    except Exception as exc:  # any damage: BadZipFile, EOFError, ValueError (not an .npz), KeyError, CRC, ...
         raise CheckpointError(f"{path}: corrupt or truncated checkpoint ({type(exc).__name__}: {exc})") from None
-    if meta.get("format") != CHECKPOINT_FORMAT:
-        raise CheckpointError(f"{path}: not a demcouple checkpoint (format {meta.get('format')!r})")
+    if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT:
+        fmt = meta.get("format") if isinstance(meta, dict) else None
+        raise CheckpointError(f"{path}: not a demcouple checkpoint (format {fmt!r})")
+    missing = [k for k in REQUIRED_META if k not in meta] + [k for k in REQUIRED_ARRAYS if k not in arrays]
+    if missing:
+        raise CheckpointError(f"{path}: incomplete checkpoint (missing {', '.join(missing[:5])})")
+    n = meta["n_particles"]
+    if any(arrays[k].shape != (n, 3) for k in ("position", "velocity", "omega", "force", "torque")):
+        raise CheckpointError(f"{path}: inconsistent checkpoint (grain arrays are not ({n}, 3))")
     return meta, arrays
 
 
@@ -96,22 +134,34 @@ def load_checkpoint(run_dir) -> tuple[dict, dict, Path]:
     """(meta, arrays, path) of the newest readable checkpoint in run_dir (falls back to the previous one)."""
     run_dir = Path(run_dir)
     path = run_dir / CHECKPOINT_NAME
-    if not path.exists():
+    prev = run_dir / PREVIOUS_NAME
+    if not path.exists() and not prev.exists():
         raise CheckpointError(f"{run_dir}: no {CHECKPOINT_NAME}; nothing to resume (start the run without --resume)")
     try:
+        if not path.exists():
+            raise CheckpointError(f"{path}: missing")
         meta, arrays = _read(path)
     except CheckpointError as exc:
-        prev = run_dir / PREVIOUS_NAME
         if not prev.exists():
             raise
-        log.warning("%s; resuming from the previous checkpoint %s", exc, prev)
-        meta, arrays = _read(prev)
+        try:
+            meta, arrays = _read(prev)
+        except CheckpointError as exc_prev:
+            raise CheckpointError(f"{exc}; the previous checkpoint is unusable too ({exc_prev})") from None
+        log.warning("%s; resuming from the previous checkpoint %s (t = %.4g)", exc, prev.name, meta["time"])
         path = prev
     return meta, arrays, path
 
 
 def restore(sim, meta: dict, arrays: dict) -> None:
     """Put a checkpoint's state into a freshly constructed Simulation of the same scene."""
+    try:
+        _restore(sim, meta, arrays)
+    except (KeyError, ValueError, TypeError) as exc:
+        raise CheckpointError(f"the checkpoint does not fit this run ({type(exc).__name__}: {exc})") from None
+
+
+def _restore(sim, meta: dict, arrays: dict) -> None:
     if meta["fingerprint"] != scene_fingerprint(sim.scene):
         raise CheckpointError("the checkpoint belongs to another scene (physics, domain, numerics, fluid or seed "
                               "differ); resume with the run folder's own scene.resolved.toml")

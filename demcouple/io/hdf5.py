@@ -5,11 +5,26 @@ All datasets are created when the file is created and the file is then switched 
 moment, also after the writer was killed with SIGKILL (HDF5's SWMR guarantees a consistent file on disk
 between flushes). On resume, datasets are truncated to the sample counts of the checkpoint, so a resumed
 run has no gap and no duplicated samples.
+
+A SWMR writer killed with SIGKILL leaves the file-consistency flags of the superblock set: readers open the
+file, but HDF5 refuses to reopen it for writing ("file is already open for write/SWMR write", the case of the
+``h5clear`` tool). The writer then rebuilds the file on resume: everything up to the checkpoint's counts is
+copied from a SWMR reader into a temporary file, which replaces run.h5 atomically (``os.replace``).
+HDF5 says the same for a writer that is still alive, so each writer holds an exclusive ``flock`` on
+``run.h5.lock`` (released by the kernel when the process dies, SIGKILL included): a second writer on the same
+file, e.g. a resume while the run still goes on, is refused instead of rebuilding a file in use.
 """
 from __future__ import annotations
 
 import json
+import logging
+import os
 from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: no writer lock
+    fcntl = None
 
 import h5py
 import numpy as np
@@ -37,6 +52,13 @@ SNAPSHOT_VECTORS = {
     "fluid_force": ("rho_p g~ d^3", "drag on each grain (buoyancy and gravity excluded; added mass is in "
                                     "the inertial mass)"),
 }
+log = logging.getLogger(__name__)
+
+
+class RunFileError(OSError):
+    """run.h5 cannot be reopened for a resume (missing, unreadable, or shorter than the checkpoint says)."""
+
+
 UNITS = {"length": "d (mean grain diameter)", "density": "rho_p", "acceleration": "g~ = (1 - 1/s) g",
          "time": "sqrt(d/g~)", "velocity": "sqrt(g~ d)", "stress": "rho_p g~ d", "force": "rho_p g~ d^3"}
 
@@ -56,6 +78,15 @@ class RunFileWriter:
         self.path = Path(path)
         n = radius.shape[0]
         self._n = n
+        self._lock = _lock_writer(self.path)
+        try:
+            self._open(counts, scene_toml, scene_json, code_version, radius, mass, fixed, z_faces)
+        except BaseException:
+            self._unlock()
+            raise
+
+    def _open(self, counts, scene_toml, scene_json, code_version, radius, mass, fixed, z_faces) -> None:
+        n = self._n
         if counts is None:
             self.file = h5py.File(self.path, "w", libver="latest")
             f = self.file
@@ -98,8 +129,12 @@ class RunFileWriter:
                 _ds(fl, name, (0, size), (None, size), "f8", (16, max(size, 1)), units, desc)
             self.file.swmr_mode = True
         else:
-            self.file = h5py.File(self.path, "r+", libver="latest")
-            self._truncate(counts)
+            self.file = _open_for_resume(self.path, counts)
+            try:
+                _truncate(self.file, counts)
+            except RunFileError:
+                self.file.close()
+                raise
             self.file.swmr_mode = True
         self.file.flush()
 
@@ -108,18 +143,6 @@ class RunFileWriter:
         f = self.file
         return {"timeseries": int(f["timeseries/t"].shape[0]), "snapshots": int(f["snapshots/t"].shape[0]),
                 "contacts": int(f["contacts/pair_i"].shape[0]), "fluid": int(f["fluid/t"].shape[0])}
-
-    def _truncate(self, counts: dict) -> None:
-        f = self.file
-        for name in TIMESERIES:
-            f["timeseries"][name].resize(counts["timeseries"], axis=0)
-        for name in f["snapshots"]:
-            f["snapshots"][name].resize(counts["snapshots"], axis=0)
-        for name in f["contacts"]:
-            f["contacts"][name].resize(counts["contacts"], axis=0)
-        for name in f["fluid"]:
-            if name != "z":
-                f["fluid"][name].resize(counts["fluid"], axis=0)
 
     @staticmethod
     def _append(ds, values) -> None:
@@ -163,6 +186,90 @@ class RunFileWriter:
         if self.file.id.valid:
             self.file.flush()
             self.file.close()
+        self._unlock()
+
+    def _unlock(self) -> None:
+        if self._lock is not None:
+            self._lock.close()  # closing the descriptor releases the flock
+            self._lock = None
+
+
+def _lock_writer(path: Path):
+    """Exclusive, non-blocking flock on PATH.lock for the writer's lifetime (None where there is no fcntl)."""
+    if fcntl is None:
+        return None
+    lock_path = path.with_name(path.name + ".lock")
+    fh = open(lock_path, "a")
+    try:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.close()
+        raise RunFileError(f"{path}: another process is writing it ({lock_path.name} is locked); wait for that "
+                           f"run to end or stop it first") from None
+    return fh
+
+
+def _resizable(f):
+    """(dataset, count key) of every dataset that grows with the run."""
+    for group, key in (("timeseries", "timeseries"), ("snapshots", "snapshots"), ("contacts", "contacts"),
+                       ("fluid", "fluid")):
+        for name, ds in f[group].items():
+            if not (group == "fluid" and name == "z"):
+                yield ds, key
+
+
+def _truncate(f, counts: dict) -> None:
+    """Cut every growing dataset to the checkpoint's count (never grow one: that would be a gap of zeros)."""
+    for ds, key in _resizable(f):
+        if ds.shape[0] < counts[key]:
+            raise RunFileError(f"{f.filename}: {ds.name} holds {ds.shape[0]} rows but the checkpoint counts "
+                               f"{counts[key]}: run.h5 lost data after the checkpoint was written; cannot resume")
+    for ds, key in _resizable(f):
+        ds.resize(counts[key], axis=0)
+
+
+def _open_for_resume(path: Path, counts: dict):
+    """run.h5 opened "r+"; rebuilt first if a killed SWMR writer left it locked (see the module docstring)."""
+    if not path.exists():
+        raise RunFileError(f"{path}: missing; the run folder's time series is gone, cannot resume")
+    try:
+        return h5py.File(path, "r+", libver="latest")
+    except OSError as exc:
+        log.warning("%s cannot be reopened for writing (%s): the writer was killed; rebuilding it from its "
+                    "content up to the checkpoint", path.name, str(exc).split("(")[0].strip())
+    rebuild(path, counts)
+    try:
+        return h5py.File(path, "r+", libver="latest")
+    except OSError as exc:
+        raise RunFileError(f"{path}: cannot be reopened for writing after the rebuild ({exc})") from None
+
+
+def rebuild(path, counts: dict) -> None:
+    """Rewrite run.h5 from a SWMR reader, cut to ``counts``, via a temporary file and an atomic rename.
+
+    Like ``h5clear`` it leaves a file that can be opened for writing, and in addition it drops anything written
+    after the checkpoint. The original is left untouched if anything fails.
+    """
+    path = Path(path)
+    tmp = path.with_name(path.name + f".rebuild{os.getpid()}")
+    try:
+        try:
+            src = h5py.File(path, "r", libver="latest", swmr=True)
+        except OSError as exc:
+            raise RunFileError(f"{path}: not readable, cannot resume ({exc})") from None
+        with src, h5py.File(tmp, "w", libver="latest") as dst:
+            for key, value in src.attrs.items():
+                dst.attrs[key] = value
+            for name in src:
+                src.copy(src[name], dst, name=name)
+            _truncate(dst, counts)
+            dst.flush()
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
 
 
 class RunFileReader:

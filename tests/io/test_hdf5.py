@@ -1,0 +1,213 @@
+"""run.h5: writer/reader round trip, resume truncation, reading while a writer runs, recovery after SIGKILL."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+import types
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from demcouple.io.hdf5 import (FORMAT_VERSION, SNAPSHOT_VECTORS, TIMESERIES, RunFileError, RunFileReader,
+                               RunFileWriter)
+
+N = 7
+Z = np.linspace(0.0, 10.0, 6)
+
+
+def _writer(path, counts=None):
+    rng = np.random.default_rng(3)
+    radius = rng.uniform(0.4, 0.6, N)
+    return RunFileWriter(path, scene_toml="[physics]\ns = 2.65\n", scene_json=json.dumps({"physics": {"s": 2.65}}),
+                         code_version="9.9.9-test", radius=radius, mass=radius**3, fixed=np.arange(N) % 2,
+                         z_faces=Z, counts=counts)
+
+
+def _rows(k0, k1):
+    return {name: [float(i) + 0.001 * j for i in range(k0, k1)] for j, name in enumerate(TIMESERIES)}
+
+
+def _snapshot(w, k):
+    rng = np.random.default_rng(100 + k)
+    vectors = {name: rng.normal(size=(N, 3)) for name in SNAPSHOT_VECTORS}
+    nc = k + 1  # a different number of contacts per snapshot
+    pi, pj = rng.integers(0, N, nc), rng.integers(0, N, nc)
+    force, branch = rng.normal(size=(nc, 3)), rng.normal(size=(nc, 3))
+    w.append_snapshot(0.5 * k, vectors, pi, pj, force, branch)
+    return dict(vectors, t=0.5 * k, contact_pair_i=pi, contact_pair_j=pj, contact_force=force, contact_branch=branch)
+
+
+def _profile(k):
+    rng = np.random.default_rng(200 + k)
+    return types.SimpleNamespace(u=rng.normal(size=6), l_m=rng.normal(size=6), phi=rng.normal(size=5),
+                                 tau_f=rng.normal(size=5)), rng.normal(size=5)
+
+
+def _fill(w, n_rows=30, n_snap=3, n_fluid=2):
+    w.append_timeseries(_rows(0, n_rows))
+    snaps = [_snapshot(w, k) for k in range(n_snap)]
+    fluids = []
+    for k in range(n_fluid):
+        p, f = _profile(k)
+        w.append_fluid(float(k), p, f)
+        fluids.append((p, f))
+    return snaps, fluids
+
+
+def test_round_trip(tmp_path):
+    path = tmp_path / "run.h5"
+    w = _writer(path)
+    snaps, fluids = _fill(w)
+    w.close()
+    with RunFileReader(path) as r:
+        assert r.file.attrs["format_version"] == FORMAT_VERSION
+        assert r.file.attrs["code_version"] == "9.9.9-test"
+        assert r.scene == {"physics": {"s": 2.65}}
+        assert "length" in json.loads(r.file.attrs["units"])
+        ts = r.timeseries()
+        assert set(ts) == set(TIMESERIES)
+        for name, values in _rows(0, 30).items():
+            np.testing.assert_array_equal(ts[name], values)
+            assert r.file["timeseries"][name].attrs["units"] == TIMESERIES[name][0]
+        assert r.n_snapshots == 3
+        for k, want in enumerate(snaps):
+            got = r.snapshot(k)
+            assert got.keys() == want.keys()
+            for key in want:
+                np.testing.assert_array_equal(got[key], want[key], err_msg=key)
+        fl = r.fluid()
+        np.testing.assert_array_equal(fl["z"], Z)
+        np.testing.assert_array_equal(fl["t"], [0.0, 1.0])
+        for k, (p, f) in enumerate(fluids):
+            for name in ("u", "l_m", "phi", "tau_f"):
+                np.testing.assert_array_equal(fl[name][k], getattr(p, name))
+            np.testing.assert_array_equal(fl["drag_force_density"][k], f)
+        parts = r.particles()
+        assert parts["fixed"].dtype == np.uint8 and list(parts["fixed"]) == [0, 1, 0, 1, 0, 1, 0]
+
+
+def test_resume_truncates_to_the_checkpoint_counts(tmp_path):
+    path = tmp_path / "run.h5"
+    w = _writer(path)
+    w.append_timeseries(_rows(0, 10))
+    snaps = [_snapshot(w, 0), _snapshot(w, 1)]
+    p, f = _profile(0)
+    w.append_fluid(0.0, p, f)
+    counts = w.counts()
+    assert counts == {"timeseries": 10, "snapshots": 2, "contacts": 3, "fluid": 1}
+    w.append_timeseries(_rows(10, 25))  # written after the checkpoint: must disappear on resume
+    _snapshot(w, 2)
+    w.append_fluid(1.0, *_profile(1))
+    w.close()
+
+    w = _writer(path, counts=counts)
+    assert w.counts() == counts
+    w.append_timeseries(_rows(10, 12))
+    snaps.append(_snapshot(w, 5))
+    w.close()
+    with RunFileReader(path) as r:
+        np.testing.assert_array_equal(r.timeseries()["t"], np.arange(12.0))  # no gap, no duplicate
+        assert r.n_snapshots == 3
+        got = r.snapshot(2)
+        assert got["t"] == 2.5
+        np.testing.assert_array_equal(got["contact_pair_i"], snaps[2]["contact_pair_i"])
+        assert r.file["contacts/pair_i"].shape[0] == 1 + 2 + 6
+        assert r.fluid()["t"].tolist() == [0.0]
+
+
+def test_resume_refuses_a_file_shorter_than_the_checkpoint(tmp_path):
+    path = tmp_path / "run.h5"
+    w = _writer(path)
+    w.append_timeseries(_rows(0, 5))
+    w.close()
+    with pytest.raises(RunFileError, match="lost data"):
+        _writer(path, counts={"timeseries": 8, "snapshots": 0, "contacts": 0, "fluid": 0})
+    with pytest.raises(RunFileError, match="missing"):
+        _writer(tmp_path / "nothing.h5", counts={"timeseries": 0, "snapshots": 0, "contacts": 0, "fluid": 0})
+
+
+def test_readable_while_written_and_after_a_killed_writer(tmp_path):
+    """A writer in another process appends and then dies without closing (as after SIGKILL): the file is read
+    by SWMR readers at every stage, HDF5 refuses "r+", and a resume rebuilds it cut to the checkpoint counts."""
+    path = tmp_path / "run.h5"
+    code = f"""
+        import os, signal, sys
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        from test_hdf5 import _writer, _rows, _snapshot
+        w = _writer({str(path)!r})
+        w.append_timeseries(_rows(0, 10))
+        _snapshot(w, 0)
+        print("ready", flush=True)
+        sys.stdin.readline()                # the parent reads the file now, while we hold it open for writing
+        w.append_timeseries(_rows(10, 20))
+        _snapshot(w, 1)
+        os.kill(os.getpid(), signal.SIGKILL)
+    """
+    script = tmp_path / "child.py"
+    script.write_text(textwrap.dedent(code))
+    child = subprocess.Popen([sys.executable, str(script)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == "ready"
+        with RunFileReader(path) as r:  # while the writer is alive
+            np.testing.assert_array_equal(r.timeseries()["t"], np.arange(10.0))
+            assert r.n_snapshots == 1
+        child.stdin.write("go\n")
+        child.stdin.flush()
+        assert child.wait(timeout=60) == -9
+    finally:
+        if child.poll() is None:
+            child.kill()
+    with RunFileReader(path) as r:  # after SIGKILL
+        np.testing.assert_array_equal(r.timeseries()["t"], np.arange(20.0))
+        assert r.n_snapshots == 2
+    with pytest.raises(OSError):
+        h5py.File(path, "r+", libver="latest").close()  # the flags the killed SWMR writer left set
+    counts = {"timeseries": 10, "snapshots": 1, "contacts": 1, "fluid": 0}
+    w = _writer(path, counts=counts)  # rebuilds, then truncates
+    assert w.counts() == counts
+    w.append_timeseries(_rows(10, 11))
+    w.close()
+    assert not list(tmp_path.glob("run.h5.rebuild*"))
+    with RunFileReader(path) as r:
+        np.testing.assert_array_equal(r.timeseries()["t"], np.arange(11.0))
+        assert r.n_snapshots == 1
+        assert r.file.attrs["code_version"] == "9.9.9-test"
+        assert r.file["timeseries/t"].maxshape == (None,)
+    with h5py.File(path, "r+", libver="latest"):
+        pass  # writable again
+
+
+def test_reader_rejects_other_files(tmp_path):
+    bad = tmp_path / "garbage.h5"
+    bad.write_bytes(b"not hdf5 at all" * 10)
+    with pytest.raises(OSError, match="not a readable run.h5"):
+        RunFileReader(bad)
+    other = tmp_path / "other.h5"
+    with h5py.File(other, "w") as f:
+        f.attrs["format_version"] = 99
+    with pytest.raises(OSError, match="format_version"):
+        RunFileReader(other)
+
+
+def test_a_second_writer_is_refused_while_the_first_is_open(tmp_path):
+    """HDF5 reports a live SWMR writer like a killed one; the lock keeps a resume from rebuilding a file in use."""
+    path = tmp_path / "run.h5"
+    w = _writer(path)
+    w.append_timeseries(_rows(0, 4))
+    counts = w.counts()
+    with pytest.raises(RunFileError, match="another process is writing"):
+        _writer(path, counts=counts)
+    with pytest.raises(RunFileError, match="another process is writing"):
+        _writer(path)
+    with RunFileReader(path) as r:  # the refused writers changed nothing
+        np.testing.assert_array_equal(r.timeseries()["t"], np.arange(4.0))
+    w.append_timeseries(_rows(4, 5))
+    w.close()
+    w = _writer(path, counts=counts)  # free again once the first writer closed
+    w.close()
+    with RunFileReader(path) as r:
+        np.testing.assert_array_equal(r.timeseries()["t"], np.arange(4.0))

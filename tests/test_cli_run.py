@@ -1,0 +1,140 @@
+"""`demcouple run` as a subprocess: bad scenes are one-line errors (exit 2), the run folder's contents, and
+refusing to overwrite a run folder without --force."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import h5py
+import pytest
+
+import demcouple
+from demcouple.config import load_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENE = ROOT / "examples" / "fluvial.toml"
+
+
+def cli(*args, timeout=240):
+    return subprocess.run([sys.executable, "-m", "demcouple", *map(str, args)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def assert_one_line_error(r, *words):
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith("demcouple: error: ")
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+
+
+@pytest.fixture(scope="module")
+def options(tmp_path_factory):
+    cache = tmp_path_factory.mktemp("beds")
+    return ["--quiet", "--set", "domain.length=15", "--set", f"run.bed_cache={cache}", "--set", "run.duration=0.3"]
+
+
+@pytest.mark.parametrize("override, words", [
+    ("physics.s=1", ["physics.s"]),
+    ("physics.s=0.5", ["physics.s"]),
+    ("domain.length=-3", ["domain.length"]),
+    ("physics.not_a_key=1", ["physics.not_a_key"]),
+    ("nosuchsection.key=1", ["nosuchsection"]),
+    ("numerics.dt=0.5", ["numerics.dt", "stability limit"]),
+])
+def test_bad_override_is_a_one_line_error(override, words, tmp_path):
+    out = tmp_path / "run"
+    r = cli("run", SCENE, "--out", out, "--quiet", "--set", override)
+    assert_one_line_error(r, *words)
+    assert not (out / "run.h5").exists()
+
+
+SMALL = """
+[physics]
+s = 2.65
+Ga = 50.0
+Theta = 0.3
+
+[domain]
+dims = "quasi2d"
+length = 15.0
+bed_layers = 8.5
+height = 60.0
+
+[run]
+duration = 0.01
+"""
+
+
+def test_bad_scene_file_is_a_one_line_error(tmp_path):
+    assert "Theta = 0.3" in SMALL and "length = 15.0" in SMALL
+    cases = (("unknown.toml", SMALL.replace("Theta = 0.3", "Theta = 0.3\nfoo = 1"), "physics.foo"),
+             ("typo.toml", SMALL.replace("Theta = 0.3", "Thetta = 0.3"), "physics.Thetta"),
+             ("length.toml", SMALL.replace("length = 15.0", "length = -15.0"), "domain.length"),
+             ("s.toml", SMALL.replace("s = 2.65", "s = 1.0"), "physics.s"))
+    for name, scene_text, word in cases:
+        path = tmp_path / name
+        path.write_text(scene_text)
+        out = tmp_path / name.replace(".toml", "")
+        assert_one_line_error(cli("run", path, "--out", out, "--quiet", "--set", f"run.bed_cache={tmp_path}"), word)
+    assert_one_line_error(cli("run", tmp_path / "missing.toml", "--out", tmp_path / "m"), "missing.toml")
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[physics\ns = ")
+    assert_one_line_error(cli("run", broken, "--out", tmp_path / "b", "--quiet"), "broken.toml", "invalid TOML")
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory, options):
+    out = tmp_path_factory.mktemp("cli") / "run"
+    r = cli("run", SCENE, "--out", out, *options)
+    assert r.returncode == 0, r.stderr
+    return out, r
+
+
+def test_run_folder_contents(finished):
+    out, r = finished
+    assert "Q* =" in r.stdout
+    for name in ("run.h5", "summary.json", "checkpoint.npz", "scene.resolved.toml", "run.log"):
+        assert (out / name).is_file(), name
+    # the resolved scene reloads to the scene that ran
+    resolved = load_scene(out / "scene.resolved.toml")
+    assert resolved.domain.length == 15 and resolved.run.duration == 0.3
+    assert "resolved" in tomllib.loads((out / "scene.resolved.toml").read_text())
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["code_version"] == demcouple.__version__
+    assert summary["stop_reason"] == "duration" and summary["t_end"] >= 0.3
+    with h5py.File(out / "run.h5", "r") as f:
+        assert f.attrs["code_version"] == demcouple.__version__
+        assert "[physics]" in f.attrs["scene_toml"]
+    log = (out / "run.log").read_text()
+    assert "scene: s = 2.65, Ga = 50, Theta = " in log and "quasi2d domain 15 x" in log
+    assert "active forces: contacts" in log and "drag" in log
+    assert "dt = " in log and "stability limit" in log
+    assert "auto:" in log  # why this dt
+
+
+def test_existing_run_folder_needs_force(finished, options, tmp_path):
+    src, _ = finished
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")  # unrelated files do not make a run folder
+    (out / "summary.json").write_text((src / "summary.json").read_text())
+    before = (out / "summary.json").read_text()
+    r = cli("run", SCENE, "--out", out, *options)
+    assert_one_line_error(r, "already holds a run", "--force")
+    assert (out / "summary.json").read_text() == before
+    r = cli("run", SCENE, "--out", out, *options, "--force")
+    assert r.returncode == 0, r.stderr
+    assert (out / "notes.txt").read_text() == "mine"
+    assert (out / "run.h5").is_file() and (out / "checkpoint.npz").is_file()
+    assert json.loads((out / "summary.json").read_text())["steps"] > 0
+
+
+def test_resume_of_a_folder_that_is_no_run(tmp_path):
+    assert_one_line_error(cli("run", "--resume", tmp_path), "scene.resolved.toml")
+    assert_one_line_error(cli("run", SCENE, "--resume", tmp_path), "--resume")
