@@ -306,6 +306,8 @@ class Simulation:
                 self.solve_fluid()
             self.last_boundary_step = 0
             self._outputs_due()
+        elif self.step == self.last_boundary_step and self.should_stop(duration) == "duration":
+            return "duration"  # resumed from the final checkpoint of a finished run: nothing to add
         n = self.coupling_interval
         last_report = _time.monotonic()
         last_step = self.step

@@ -140,6 +140,14 @@ def test_resume_from_the_previous_checkpoint_when_the_newest_is_damaged(referenc
     assert_identical_runs(reference, run)
 
 
+def test_resuming_a_finished_run_adds_nothing(reference, tmp_path):
+    run = copy_run(reference, tmp_path)
+    r = cli("run", "--resume", run, "--quiet")  # same duration: already reached
+    assert r.returncode == 0, r.stderr
+    assert json.loads((run / "summary.json").read_text())["stop_reason"] == "duration"
+    assert_identical_runs(reference, run)
+
+
 def _wait_for(proc, condition, what, timeout=120.0):
     """Poll condition() (which may raise OSError while files are being created) until true."""
     t0 = time.monotonic()
