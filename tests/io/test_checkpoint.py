@@ -176,21 +176,22 @@ def _start(scene, options, run, *extra):
                             stderr=subprocess.PIPE, text=True)
 
 
-def test_sigterm_checkpoints_and_resumes_bit_identical(reference, scene, options, tmp_path):
+@pytest.mark.parametrize("sig, status", [(signal.SIGTERM, 143), (signal.SIGINT, 130)], ids=["SIGTERM", "SIGINT"])
+def test_signal_checkpoints_and_resumes_bit_identical(sig, status, reference, scene, options, tmp_path):
     run = tmp_path / "run"
     proc = _start(scene, options, run)
     try:
         _wait_for(proc, lambda: _snapshots_written(run) >= 2, "the t = 0.5 snapshot")
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(sig)
         _, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 143, err
-    assert "interrupted by SIGTERM" in err and "Traceback" not in err
+    assert proc.returncode == status, err
+    assert f"interrupted by {sig.name}" in err and "Traceback" not in err
     meta, _ = checkpoint_of(run)
-    assert 0.5 <= meta["time"] < T_END, "the SIGTERM came too late to test a restart"
-    assert json.loads((run / "summary.json").read_text())["stop_reason"] == "SIGTERM"
+    assert 0.5 <= meta["time"] < T_END, f"the {sig.name} came too late to test a restart"
+    assert json.loads((run / "summary.json").read_text())["stop_reason"] == sig.name
     r = cli("run", "--resume", run, "--quiet", "--set", f"run.duration={T_END}")
     assert r.returncode == 0, r.stderr
     assert_identical_runs(reference, run)
