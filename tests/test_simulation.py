@@ -1,0 +1,182 @@
+"""Coupled runs (Simulation + BuiltinFluid) on small quasi-2D fluvial scenes (tests/conftest.py make_scene):
+momentum exchange, the steady horizontal momentum balance, no creep at Theta = 0, Q* increasing with Theta."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from demcouple.bed import prepare_bed
+from demcouple.simulation import Simulation, make_state
+
+
+def new_sim(scene, run_dir, outputs=False):
+    bed, _, _ = prepare_bed(scene)
+    sim = Simulation(scene, make_state(scene, bed), run_dir)
+    if outputs:
+        sim.open_outputs()
+    return sim
+
+
+# ---------------------------------------------------------------------------------------- momentum exchange
+def test_momentum_exchange_is_exact(make_scene, tmp_path):
+    """Per coupling interval, the mean over its steps of sum_i F_x,i (drag on all grains, glued ones included)
+    equals -int s_x dz * area with s_x = -f the fluid's momentum source, to round-off (1e-10 relative):
+    the same sphere-slice shares carry F_i to the cells (averaging.deposit_to_cells)."""
+    scene = make_scene(physics={"Theta": 0.3})
+    sim = new_sim(scene, tmp_path)
+    dz = np.diff(sim.z_faces)
+    acc = {"sum": 0.0, "n": 0}
+    checked = []
+    apply, solve = sim._apply_fluid_forces, sim.solve_fluid
+
+    def apply_hook():
+        apply()
+        acc["sum"] += float(np.sum(sim.fluid_force[:, 0]))
+        acc["n"] += 1
+
+    def solve_hook():
+        n = acc["n"]
+        solve()
+        if n:  # not the first (bed-at-rest) solve
+            grains = acc["sum"] / n
+            source = -sim.last_drag_force_density  # s_x: momentum the fluid receives per volume and time
+            fluid = -float(np.sum(source * dz)) * sim.area
+            checked.append((grains, fluid))
+        acc["sum"], acc["n"] = 0.0, 0
+
+    sim._apply_fluid_forces, sim.solve_fluid = apply_hook, solve_hook
+    sim.run(3.0)
+    assert len(checked) > 100
+    grains, fluid = np.array(checked).T
+    assert np.all(np.abs(grains) > 0.1 * scene.physics.Theta * sim.area)  # real momentum is exchanged
+    np.testing.assert_allclose(fluid, grains, rtol=1e-10, atol=0.0)
+
+
+# ---------------------------------------------------------------------------------------- steady transport
+STEADY_THETA = 0.2
+SPIN_UP = 80.0  # [sqrt(d/g~)] measured: the bed momentum drifts 2 % of Theta per unit time over t = 20..80
+# and < 0.4 % after t = 80 (sum of grain forces / area vs d/dt of the momentum, L = 30 d, 5 layers)
+STEADY_END = 160.0
+SNAPSHOT_INTERVAL = 0.05  # 1600 samples after the spin-up
+
+
+@pytest.fixture(scope="module")
+def steady_run(make_scene, tmp_path_factory):
+    from postprocess.reader import read_run
+
+    scene = make_scene(physics={"Theta": STEADY_THETA}, domain={"length": 30.0},
+                       run={"snapshot_interval": SNAPSHOT_INTERVAL, "fluid_output_interval": SNAPSHOT_INTERVAL})
+    out = tmp_path_factory.mktemp("steady")
+    sim = new_sim(scene, out, outputs=True)
+    sim.run(STEADY_END)
+    sim.write_summary()
+    sim.close()
+    return read_run(out)
+
+
+def stress_profiles(run, t_from, dz=0.5):
+    """Profiles above t_from on uniform boxes; tau_f time-averaged and interpolated to the box centres; the
+    spread of the total stress over 4 consecutive blocks of samples (its standard error)."""
+    from postprocess.profiles import BinningRule, compute_profiles
+    from postprocess.transport import bed_elevation
+
+    samples = list(run.snapshots(int(np.searchsorted(run.snapshot_t, t_from))))
+    rule = BinningRule(mode="uniform", dz=dz, z_min=0.0, z_max=10.0)
+    z_faces = run.fluid["z"]
+    z_cells = 0.5 * (z_faces[1:] + z_faces[:-1])
+    ca = 0.5 / run.s if run.s < 100 else 0.0  # added mass C_a rho_f/rho_p (physics.added_mass = "auto")
+
+    def one(ss):
+        prof = compute_profiles(ss, run.mass, run.radius, run.area, run.gravity, rule=rule)
+        sel = (run.fluid["t"] >= ss[0].t - 1e-9) & (run.fluid["t"] <= ss[-1].t + 1e-9)
+        tau_f = np.interp(prof.z, z_cells, run.fluid["tau_f"][sel].mean(axis=0))
+        plain = tau_f - prof.P[:, 2, 0]
+        inertial = tau_f - prof.P_con[:, 2, 0] - (1.0 + ca) * prof.P_kin[:, 2, 0]
+        return prof, plain, inertial
+
+    prof, plain, inertial = one(samples)
+    n = len(samples)
+    blocks = [one(samples[i * n // 4:(i + 1) * n // 4])[2] for i in range(4)]
+    sem = np.std(blocks, axis=0, ddof=1) / 2.0
+    return prof, bed_elevation(prof), plain, inertial, sem
+
+
+@pytest.mark.slow
+@pytest.mark.physics
+def test_steady_total_shear_stress_is_theta(steady_run):
+    """tau_f(z) - P_zx(z) = Theta above the bed (the steady horizontal momentum balance; P_zx = P[:, 2, 0]).
+
+    The grains' momentum is carried by their inertial mass m (1 + C_a/s) (added mass is on for s = 2.65), so
+    the kinetic stress enters with that mass: P_zx = P_con,zx + (1 + C_a/s) P_kin,zx (profiles use m only,
+    see test_steady_stress_with_grain_mass_misses_added_mass). Tolerance: 2 % of Theta (issue 3) plus 3
+    standard errors of the 4-block spread (the collisional contact stress near the bed surface is noisy:
+    1-2 % with 1600 samples, measured), checked from z_r + 1 d (where phi < 0.5): within one grain
+    diameter of z_r the fluid stress (drag shared by sphere-slice volumes) and the particle stress (centre
+    deltas) differ by O(d^2 df/dz), measured +2 % at z_r + 0.25 d.
+    """
+    prof, z_r, plain, inertial, sem = stress_profiles(steady_run, SPIN_UP)
+    theta = STEADY_THETA
+    above = (prof.z >= z_r + 1.0) & (prof.phi < 0.5) & (prof.z < 9.0)
+    assert np.count_nonzero(above) >= 4
+    dev = inertial[above] / theta - 1.0
+    tol = 0.02 + 3.0 * sem[above] / theta
+    table = "\n".join(f"z = {z:5.2f}  phi = {p:.3f}  (tau_f - P_zx)/Theta = {1 + d:.4f} +- {e / theta:.4f}"
+                      for z, p, d, e in zip(prof.z[above], prof.phi[above], dev, sem[above]))
+    assert np.all(np.abs(dev) <= tol), f"z_r = {z_r}\n{table}"
+    # far above the grains the fluid carries all of it
+    assert abs(inertial[prof.z > 9.0][0] / theta - 1.0) < 1e-3
+
+
+@pytest.mark.slow
+@pytest.mark.physics
+def test_steady_stress_with_grain_mass_misses_added_mass(steady_run):
+    """Documents a finding: with the kinetic stress of the grain mass only (postprocess.profiles P), the
+    balance is short by C_a/s * P_kin,zx ~ 3 % of Theta in the transport layer (the added-mass momentum flux,
+    which neither the recorded fluid_force nor the fluid's source f contains). Fails when that is fixed."""
+    prof, z_r, plain, inertial, sem = stress_profiles(steady_run, SPIN_UP)
+    layer = (prof.z >= z_r + 0.5) & (prof.z <= z_r + 1.5)
+    assert np.min(plain[layer] / STEADY_THETA) < 0.98
+    assert np.all(inertial[layer] - plain[layer] > 0.0)
+
+
+@pytest.mark.slow
+def test_steady_run_transports(steady_run):
+    s = steady_run.summary
+    assert s["Q_star"] > 0.05 and s["M_star"] > 0.05
+    ts = steady_run.timeseries
+    late = ts["t"] >= SPIN_UP
+    assert np.all(np.isfinite(ts["Q_star"])) and np.max(ts["max_overlap"][late]) < 0.05
+
+
+# ---------------------------------------------------------------------------------------- Theta = 0, Theta trend
+def test_bed_at_rest_without_shear(make_scene, tmp_path):
+    """Theta = 0 (u = 0): no creep. The settled bed starts at rest; its kinetic energy stays at the level of
+    the settling residue (< 1e-6 m g~ d per grain, bed.SETTLED_KE_BOUND, plus the elastic relaxation of the
+    glued contact network) and decays; Q* stays ~0 (a decaying elastic transient only)."""
+    scene = make_scene(physics={"Theta": 0.0})
+    sim = new_sim(scene, tmp_path)
+    sim.run(10.0)
+    ts = {k: np.asarray(v) for k, v in sim.series.items()}
+    n = sim.state.n_mobile
+    m = np.pi / 6.0
+    ke = ts["kinetic_energy"] / (n * m)  # [m g~ d] per grain
+    assert np.max(ke) < 1e-4, np.max(ke)
+    assert ke[-1] <= max(ke[len(ke) // 2], 1e-12) and ke[-1] < 1e-6
+    # the glued layer takes up the elastic relaxation of the contact network after the velocities were zeroed:
+    # a damped x-momentum oscillation of Q* ~ 4e-3 at t < 1 (measured), 2 % of Q* at Theta = 0.1
+    assert np.max(np.abs(ts["Q_star"])) < 1e-2
+    assert np.max(np.abs(ts["Q_star"][ts["t"] > 5.0])) < 1e-3
+    assert np.max(np.abs(sim.state.velocity)) < 1e-2
+
+
+@pytest.mark.physics
+def test_transport_rate_increases_with_theta(make_scene, tmp_path):
+    """Q* at Theta = 0.1, 0.2, 0.4 (means over t = 10..30 of short runs): strictly increasing by more than the
+    spread of these short means (block errors ~ 20 %, measured)."""
+    q = []
+    for theta in (0.1, 0.2, 0.4):
+        sim = new_sim(make_scene(physics={"Theta": theta}, domain={"length": 30.0}), tmp_path / f"t{theta}")
+        sim.run(30.0)
+        t, qs = np.asarray(sim.series["t"]), np.asarray(sim.series["Q_star"])
+        q.append(float(qs[t >= 10.0].mean()))
+    assert q[0] > 0.0 and q[1] > 1.3 * q[0] and q[2] > 1.3 * q[1], q
