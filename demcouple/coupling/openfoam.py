@@ -30,6 +30,7 @@ import os
 import shutil
 import subprocess
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +50,7 @@ NU_OF_FRACTION = 0.05       # [-] laminar nu of the frozen closure, as a fractio
 SOURCE_FREQUENCY = 1e-6     # [sqrt(g~/d)] coefficient c of the explicit-source option (template's fvOptions)
 FACE_DIRECTION = "faceDir"   # surfaceScalarField +1: face viscosity from the owner cell (template 0.orig/)
 U_RELAXATION = {"duran": 0.9999, "smagorinsky": 0.999}
+U_RELAXATION_2D = 0.9        # x-z channel: advection and a real Uz (0.9999 ends in SIGFPE over a bump)
 
 # The one table of the case entries demcouple edits (file, key path, why). Everything else is the template's.
 EDITED_ENTRIES = (
@@ -160,8 +162,8 @@ class OpenFOAMFluid:
         from demcouple.coupling.backends import _scene_grid
 
         opts = scene.fluid.openfoam
-        if int(getattr(opts, "dims", 1)) != 1:
-            raise NotImplementedError("fluid.openfoam.dims = 2 is not implemented yet (docs/openfoam.md)")
+        dims = int(getattr(opts, "dims", 1))
+        nx, lx = (int(opts.nx), float(scene.domain.length)) if dims == 2 else (1, 1.0)
         faces = resample_faces(_scene_grid(scene), int(opts.n_cells))
         self._init(float(scene.physics.rho_f), float(scene.physics.nu), float(scene.physics.tau), faces,
                    Path(run_dir), closure=str(opts.closure), max_iterations=int(opts.max_iterations),
@@ -169,32 +171,42 @@ class OpenFOAMFluid:
                    keep_time_dirs=bool(opts.keep_time_dirs),
                    picard_max=int(getattr(opts, "picard_max", 30)),
                    picard_tolerance=float(getattr(opts, "picard_tolerance", 1e-7)),
-                   kappa=float(scene.fluid.kappa), R_c=float(scene.fluid.R_c))
+                   kappa=float(scene.fluid.kappa), R_c=float(scene.fluid.R_c),
+                   predictor=str(getattr(opts, "predictor", "newton")), nx=nx, lx=lx)
 
     @classmethod
     def from_parameters(cls, rho_f: float, nu: float, tau: float, faces, run_dir, *, closure: str = "duran",
                         max_iterations: int = 2000, residual: float = 1e-9, timeout_s: float = 120.0,
                         keep_time_dirs: bool = False, picard_max: int = 30, picard_tolerance: float = 1e-7,
                         kappa: float = KAPPA, R_c: float = MIXING_LENGTH_RC,
-                        template: Path | None = None) -> "OpenFOAMFluid":
+                        template: Path | None = None, predictor: str = "newton", nx: int = 1,
+                        lx: float = 1.0) -> "OpenFOAMFluid":
         """Backend for ρf [ρp], ν [sqrt(g~ d³)], τ [ρp g~ d] on ``faces`` (n + 1,) [d]; case in run_dir/CFD.
 
         max_iterations: SIMPLE iterations per OpenFOAM run; residual: Ux residual that ends a run;
         picard_max, picard_tolerance: Picard iterations (OpenFOAM runs) per ``solve`` and their stopping
         criterion max|Δu| < picard_tolerance u*; timeout_s [s wall clock] per ``solve``.
+        predictor: "newton" (default) starts the Picard loop from the built-in Newton solution of the same
+        discrete equations (the viscosity is then already consistent, and one OpenFOAM run per call checks
+        it); "picard" starts from the previous profile and lets the OpenFOAM runs do all the converging.
         """
         self = cls.__new__(cls)
         self._init(float(rho_f), float(nu), float(tau), np.asarray(faces, dtype=np.float64), Path(run_dir),
                    closure=closure, max_iterations=max_iterations, residual=residual, timeout_s=timeout_s,
                    keep_time_dirs=keep_time_dirs, picard_max=picard_max, picard_tolerance=picard_tolerance,
-                   kappa=kappa, R_c=R_c, template=template)
+                   kappa=kappa, R_c=R_c, template=template, predictor=predictor, nx=nx, lx=lx)
         return self
 
     # ------------------------------------------------------------------------------------ set-up
     def _init(self, rho_f, nu, tau, faces, run_dir, *, closure, max_iterations, residual, timeout_s,
-              keep_time_dirs, picard_max, picard_tolerance, kappa, R_c, template=None):
+              keep_time_dirs, picard_max, picard_tolerance, kappa, R_c, template=None, predictor="newton",
+              nx=1, lx=1.0):
         if closure not in ("duran", "smagorinsky"):
             raise ValueError(f"closure must be 'duran' or 'smagorinsky', got {closure!r}")
+        if predictor not in ("newton", "picard"):
+            raise ValueError(f"predictor must be 'newton' or 'picard', got {predictor!r}")
+        self.predictor = predictor
+        self.nx, self.lx = int(nx), float(lx)
         if faces.ndim != 1 or faces.shape[0] < 3 or faces[0] != 0.0 or np.any(np.diff(faces) <= 0.0):
             raise ValueError("faces must increase strictly from faces[0] = 0 and hold at least 2 cells")
         self.env = find_openfoam()
@@ -251,21 +263,22 @@ class OpenFOAMFluid:
         shutil.copytree(self.case_dir / "0.orig", self.case_dir / "0")
         (self.case_dir / "case.foam").touch()  # for ParaView / pyvista.OpenFOAMReader
         n = self.n_cells
-        self._edit("system/blockMeshDict", {"lx": 1, "lz": float(self.z_faces[-1]), "nx": 1, "nz": n,
+        self._edit("system/blockMeshDict", {"lx": self.lx, "lz": float(self.z_faces[-1]), "nx": self.nx, "nz": n,
                                             "grading": 1})
         duran = self.closure == "duran"
         self._edit("constant/transportProperties", {"nu": self.nu_of})
         self._edit("constant/turbulenceProperties", {"simulationType": "RAS" if duran else "LES"})
         self._edit("system/fvSchemes", {"laplacianSchemes/default":
                                         "Gauss upwind faceDir corrected" if duran else "Gauss linear corrected"})
-        self._edit("system/fvSolution", {"relaxationFactors/equations/U": U_RELAXATION[self.closure]})
+        self._edit("system/fvSolution", {"relaxationFactors/equations/U":
+                                         U_RELAXATION[self.closure] if self.nx == 1 else U_RELAXATION_2D})
         self._edit("system/controlDict", {"writeInterval": self.max_iterations,
                                           "functions/converged/conditions/c1/value": self.residual})
         self._run("blockMesh")
         self._replace_points()
         wall = "{ type calculated; value uniform 0; }" if duran else \
             "{ type nutLowReWallFunction; value uniform 0; }"
-        xf.write_field(self.case_dir / "0", xf.FIELD_VISCOSITY, np.zeros(n),
+        xf.write_field(self.case_dir / "0", xf.FIELD_VISCOSITY, np.zeros(n * self.nx),
                        {"bottom": wall, "top": "{ type zeroGradient; }"})
         for name in (xf.FIELD_DRAG_COEFFICIENT, xf.FIELD_DRAG_SOURCE):  # written per call
             (self.case_dir / "0" / name).unlink(missing_ok=True)
@@ -327,8 +340,8 @@ class OpenFOAMFluid:
         F_n[:-1] += F[1:]
         return W_n, F_n
 
-    def _frozen_viscosity(self, u, one_minus_phi, f, B, u_prev):
-        """Cell values k = nut_OF (n,) and the wall value for the frozen closure, from the nodes u (n + 1,)."""
+    def _column_viscosity(self, u, one_minus_phi, f, B, u_prev):
+        """Kinematic face viscosities of one column folded into cell values (n,), and the wall value."""
         from demcouple.fluid.mixing_length import (integrate_mixing_length, stress_from_balance,
                                                    velocity_gradient)
 
@@ -348,6 +361,11 @@ class OpenFOAMFluid:
         cell[:-1] = gamma[1:] * dc / dz[1:]                         # owner of OF face J is cell J - 1
         cell[-1] = cell[-2]
         wall = gamma[0] * self.cv_centres[0] / dz[0]
+        return cell, float(wall)
+
+    def _frozen_viscosity(self, u, one_minus_phi, f, B, u_prev):
+        """Cell values k = nut_OF (n,) and the wall value for the frozen closure, from the nodes u (n + 1,)."""
+        cell, wall = self._column_viscosity(u, one_minus_phi, f, B, u_prev)
         low = min(cell.min(), wall)
         if low < 1.5 * self.nu_of:                                  # keep k > 0 (kOmega bounds k)
             self.nu_of = float(0.5 * low)
@@ -364,6 +382,8 @@ class OpenFOAMFluid:
         from demcouple.fluid.mixing_length import (PHI_FLOOR, MixingLengthColumn, integrate_mixing_length,
                                                    stress_from_balance)
 
+        if self.nx != 1:
+            raise ValueError("this backend is an x-z channel (nx > 1): use solve_2d")
         n = self.n_cells
         phi = _cell(phi, n, "phi")
         f = _cell(drag_force_density, n, "drag_force_density")
@@ -380,12 +400,16 @@ class OpenFOAMFluid:
                 self._column = MixingLengthColumn(self.z_faces, self.rho_f, self.nu, self.tau, self.kappa,
                                                   self.R_c)
             u = self._column.cold_start(phi, f) if self.closure == "duran" else np.zeros(n + 1)
+        if self.closure == "duran" and self.predictor == "newton":
+            u = self._predict(phi, f, B, u_prev, u)
+            self._u_case_stale = True   # OpenFOAM starts from the prediction, not from its last U
         W, F = self._lumped(f, B)
         V = self.cv_volumes
         S = (W * u_prev[1:] - F) / (self.rho_f * V)
         S[-1] += self.tau / (self.rho_f * V[-1])
         drag = W / (self.rho_f * V)
-        change = np.inf
+        change = last_change = np.inf
+        changes = []
         picard = 0
         iterations = 0
         for picard in range(1, self.picard_max + 1):
@@ -431,11 +455,16 @@ class OpenFOAMFluid:
             self._u_case_stale = False
             u_new = np.concatenate([[0.0], u_of]) if self.closure == "duran" else self._nodes_from_cells(u_of)
             change = float(np.abs(u_new - u).max()) / self.u_star
+            changes.append(change)
             u = u_new
             xf.write_step_marker(self.case_dir, self.calls, new_dir.name, "solved", picard=picard,
                                  change=change)
             if change < self.picard_tolerance:
                 break
+            if picard >= 3 and change > 0.5 * last_change:   # stalled at the accuracy of one OpenFOAM run
+                logger.debug("OpenFOAM column: Picard stalled at %.2e u* after %d runs", change, picard)
+                break
+            last_change = change
             if time.monotonic() > deadline:
                 raise OpenFOAMTimeoutError(f"OpenFOAM column not converged within timeout_s = {self.timeout_s:g} s"
                                            f" (Picard change {change:.2e} u*)", _tail(log), log)
@@ -452,8 +481,128 @@ class OpenFOAMFluid:
         self.last_u = u.copy()
         self.calls += 1
         self.last_picard = picard
+        self.last_changes = changes
         return FluidProfile(z=self.z_faces.copy(), u=u, l_m=l_m, tau_f=tau_f, phi=phi.copy(),
                             iterations=iterations, residual=change)
+
+    # ------------------------------------------------------------------------------ x-z channel
+    def solve_2d(self, phi_xz, f_xz, B_xz) -> "ChannelProfile":
+        """Steady x–z flow for per-cell φ, f_x [ρp g~], B [ρp sqrt(g~/d)], each (nx, n_cells) (column i, cell k).
+
+        Closure (docs/openfoam.md, "2D"): each column's frozen eddy viscosity is that of its local-equilibrium
+        Durán column (the built-in Newton solution with the column's own φ, f, B and previous velocity);
+        OpenFOAM then solves the 2D momentum and continuity equations (advection, pressure, x-diffusion) with
+        these viscosities and the per-cell drag fields in one run per call. A uniform bed reproduces the 1D
+        result. Returns a ChannelProfile with node velocities u, w (nx, n + 1).
+        """
+        from demcouple.fluid.mixing_length import PHI_FLOOR, integrate_mixing_length
+
+        nx, n = self.nx, self.n_cells
+        phi = _xz(phi_xz, nx, n, "phi_xz")
+        f = _xz(f_xz, nx, n, "f_xz")
+        B = _xz(B_xz, nx, n, "B_xz")
+        if np.any(B < 0.0):
+            raise ValueError("B_xz must be >= 0")
+        deadline = time.monotonic() + self.timeout_s
+        one_minus_phi = np.maximum(1.0 - phi, PHI_FLOOR)
+        first = self.last_u is None
+        u_prev = np.zeros((nx, n + 1)) if first else self.last_u.copy()
+        t0 = time.perf_counter()
+        u_eq = np.empty((nx, n + 1))
+        cells = np.empty((nx, n))
+        walls = np.empty(nx)
+        for i in range(nx):
+            col = self._predictor_column()
+            start = col.cold_start(phi[i], f[i]) if first else u_prev[i]
+            u_eq[i] = self._predict(phi[i], f[i], B[i], u_prev[i], start)
+            cells[i], walls[i] = self._column_viscosity(u_eq[i], one_minus_phi[i], f[i], B[i], u_prev[i])
+        low = min(cells.min(), walls.min())
+        if low < 1.5 * self.nu_of:
+            self.nu_of = float(0.5 * low)
+            self._edit("constant/transportProperties", {"nu": self.nu_of})
+        k_cells, k_walls = cells - self.nu_of, walls - self.nu_of
+        W = np.empty((nx, n))
+        F = np.empty((nx, n))
+        for i in range(nx):
+            W[i], F[i] = self._lumped(f[i], B[i])
+        V = self.cv_volumes[None, :]
+        S = (W * u_prev[:, 1:] - F) / (self.rho_f * V)
+        S[:, -1] += self.tau / (self.rho_f * V[0, -1])
+        t_latest, tdir = self._latest()
+        if self._u_case_stale:
+            vals = np.zeros((n * nx, 3))
+            vals[:, 0] = _of_order(u_eq[:, 1:] if first else u_prev[:, 1:])
+            xf.write_field(tdir, xf.FIELD_VELOCITY, vals,
+                           {"bottom": "{ type noSlip; }", "top": "{ type zeroGradient; }"})
+        u_case = xf.read_internal_field(tdir / xf.FIELD_VELOCITY, n * nx)[:, 0]
+        if not (tdir / FACE_DIRECTION).exists():
+            shutil.copy2(self.case_dir / "0.orig" / FACE_DIRECTION, tdir / FACE_DIRECTION)
+        side = {"bottom": "{ type zeroGradient; }", "top": "{ type zeroGradient; }"}
+        xf.write_field(tdir, xf.FIELD_DRAG_COEFFICIENT, _of_order(W / (self.rho_f * V)), side)
+        src = np.zeros((n * nx, 3))
+        src[:, 0] = _of_order(S) / SOURCE_FREQUENCY + u_case
+        xf.write_field(tdir, xf.FIELD_DRAG_SOURCE, src, side)
+        xf.write_field(tdir, xf.FIELD_PHI, _of_order(np.array([self._node_phi(p) for p in phi])), side)
+        wall_list = f"nonuniform List<scalar> {nx}(" + " ".join(map(repr, k_walls.tolist())) + ")"
+        xf.write_field(tdir, xf.FIELD_FROZEN_VISCOSITY, _of_order(k_cells),
+                       {"bottom": f"{{ type fixedValue; value {wall_list}; }}", "top": "{ type zeroGradient; }"})
+        self.timings["write"] += time.perf_counter() - t0
+        self._set_end_time(t_latest + self.max_iterations)
+        xf.write_step_marker(self.case_dir, self.calls, tdir.name, "inputs", picard=1)
+        log = self._run("simpleFoam", deadline)
+        self.runs += 1
+        t_new, new_dir = self._latest()
+        if t_new <= t_latest:
+            raise OpenFOAMSolverError("simpleFoam wrote no new time directory", _tail(log), log)
+        try:
+            U = xf.read_internal_field(new_dir / xf.FIELD_VELOCITY, n * nx)
+        except ValueError as exc:
+            raise OpenFOAMSolverError(f"simpleFoam diverged: {exc}", _tail(log), log) from None
+        iterations = int(round(t_new - t_latest))
+        if iterations >= self.max_iterations:
+            logger.warning("OpenFOAM channel: %d SIMPLE iterations without reaching the residual %.1e",
+                           iterations, self.residual)
+        if not self.keep_time_dirs:
+            for t, p in xf.time_directories(self.case_dir):
+                if t < t_new:
+                    shutil.rmtree(p, ignore_errors=True)
+        self._u_case_stale = False
+        u = np.zeros((nx, n + 1))
+        w = np.zeros((nx, n + 1))
+        u[:, 1:] = _from_of_order(U[:, 0], nx, n)
+        w[:, 1:] = _from_of_order(U[:, 2], nx, n)
+        change = float(np.abs(u - (u_prev if not first else u_eq)).max()) / self.u_star
+        xf.write_step_marker(self.case_dir, self.calls, new_dir.name, "solved", picard=1, change=change)
+        l_m = np.empty((nx, n + 1))
+        for i in range(nx):
+            integrate_mixing_length(self.z_faces, u[i], self.nu, self.kappa, self.R_c, l_m[i])
+        self.last_u = u.copy()
+        self.calls += 1
+        self.last_picard = 1
+        return ChannelProfile(x=(np.arange(nx) + 0.5) * self.lx / nx, z=self.z_faces.copy(), u=u, w=w,
+                              u_equilibrium=u_eq, l_m=l_m, phi=phi.copy(), iterations=iterations,
+                              change=change)
+
+    def _predictor_column(self):
+        from demcouple.fluid.mixing_length import MixingLengthColumn
+
+        if getattr(self, "_newton", None) is None:
+            self._newton = MixingLengthColumn(self.z_faces, self.rho_f, self.nu, self.tau, self.kappa, self.R_c,
+                                              tolerance=1e-12, max_iterations=400)
+        return self._newton
+
+    def _predict(self, phi, f, B, u_prev, u_start):
+        """Built-in Newton solution of the same discrete column (the Picard loop's starting point)."""
+        from demcouple.coupling.backends import FluidSolverError
+
+        t0 = time.perf_counter()
+        try:
+            u = self._predictor_column().solve(phi, f, B, u_prev=u_prev, initial=u_start).u
+        except FluidSolverError as exc:   # OpenFOAM's Picard loop then starts from u_start
+            logger.warning("OpenFOAM column: Newton predictor failed (%s); Picard from the last profile", exc)
+            u = u_start
+        self.timings["predict"] = self.timings.get("predict", 0.0) + time.perf_counter() - t0
+        return u
 
     def _node_phi(self, phi):
         """φ of each control volume (node): the volume-weighted mean of the cell halves it covers."""
@@ -508,6 +657,40 @@ class OpenFOAMFluid:
         u = np.asarray(d["u"], dtype=np.float64)
         self.last_u = None if u.size == 0 else u.copy()
         self._u_case_stale = True   # restart OpenFOAM from the checkpointed profile, not the case's latest U
+
+
+@dataclass
+class ChannelProfile:
+    """Steady x–z flow of ``OpenFOAMFluid.solve_2d``: columns i at x[i] (cell centres), nodes z_j."""
+    x: np.ndarray              # (nx,) column centres [d]
+    z: np.ndarray              # (n + 1,) node heights [d] (demcouple's faces)
+    u: np.ndarray              # (nx, n + 1) streamwise velocity at the nodes [sqrt(g~ d)], u[:, 0] = 0
+    w: np.ndarray              # (nx, n + 1) vertical velocity at the nodes [sqrt(g~ d)]
+    u_equilibrium: np.ndarray  # (nx, n + 1) the local-equilibrium column profiles (closure's predictor)
+    l_m: np.ndarray            # (nx, n + 1) Durán mixing length of each column of u [d]
+    phi: np.ndarray            # (nx, n) the φ it was solved with
+    iterations: int            # SIMPLE iterations of the run
+    change: float              # max|u − u_prev| / u* of this call
+
+
+def _of_order(a):
+    """(nx, n) column-major demcouple array → OpenFOAM cell order (blockMesh: x fastest, then z)."""
+    return np.ascontiguousarray(np.asarray(a).T).reshape(-1)
+
+
+def _from_of_order(v, nx, n):
+    return np.asarray(v).reshape(n, nx).T.copy()
+
+
+def _xz(values, nx, n, name):
+    a = np.asarray(values, dtype=np.float64)
+    if a.shape == ():
+        a = np.full((nx, n), float(a))
+    if a.shape != (nx, n):
+        raise ValueError(f"{name} must have shape ({nx}, {n}), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} contains non-finite values")
+    return a
 
 
 def _generated(folder, names):

@@ -1,0 +1,67 @@
+"""OpenFOAM x-z channel (solve_2d): a uniform bed reproduces the 1D column; a bed bump accelerates the flow."""
+import shutil
+
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.openfoam,
+              pytest.mark.skipif(shutil.which("blockMesh") is None,
+                                 reason="OpenFOAM not installed (apt-get install openfoam)")]
+
+S, GA, THETA = 2.65, 20.0, 0.1
+RHO_F, NU, TAU = 1.0 / S, np.sqrt(S) / GA, THETA
+U_STAR = np.sqrt(TAU / RHO_F)
+L = 40.0
+
+
+def _channel(tmp_path, nx, h):
+    from demcouple.coupling.openfoam import OpenFOAMFluid
+    from demcouple.fluid.grid import make_grid
+
+    faces = make_grid(20.0, dz_fine=0.1, z_fine_top=8.0, stretch=1.1)
+    z = 0.5 * (faces[1:] + faces[:-1])
+    x = (np.arange(nx) + 0.5) * L / nx
+    zb = 5.0 + h * np.cos(np.pi * (x - L / 2) / L) ** 2      # crest h above the trough at x = L/2
+    phi = 0.6 * 0.5 * (1.0 - np.tanh((z[None, :] - zb[:, None]) / 0.5))
+    B = 10.0 * 18.0 * NU * RHO_F * phi / (1.0 - phi) ** 3.1
+    of = OpenFOAMFluid.from_parameters(RHO_F, NU, TAU, faces, tmp_path, nx=nx, lx=L, max_iterations=3000)
+    u = np.zeros((nx, faces.size))
+    for _ in range(6):   # fixed bed: f = B u_prev
+        prof = of.solve_2d(phi, B * 0.5 * (u[:, 1:] + u[:, :-1]), B)
+        u = prof.u
+    return faces, x, zb, phi, B, prof
+
+
+def test_uniform_bed_reproduces_the_1d_column(tmp_path):
+    from demcouple.coupling.backends import BuiltinFluid
+
+    faces, _, _, phi, B, prof = _channel(tmp_path, 4, 0.0)
+    bi = BuiltinFluid.from_parameters(RHO_F, NU, TAU, faces, tolerance=1e-12)
+    ub = np.zeros(faces.size)
+    for _ in range(6):
+        ub = bi.solve(phi[0], B[0] * 0.5 * (ub[1:] + ub[:-1]), B[0]).u
+    assert np.ptp(prof.u, axis=0).max() < 1e-8 * U_STAR         # no x variation (measured 3e-11)
+    assert np.abs(prof.w).max() < 1e-8 * U_STAR
+    # measured 1.4e-4 u* after 6 calls with the 2D U relaxation 0.9 (7.9e-7 u* with 0.9999, which diverges
+    # over a bump): each run stops on the residual before the relaxation lag is gone
+    assert np.abs(prof.u - ub[None, :]).max() < 1e-3 * U_STAR
+
+
+def test_bump_accelerates_the_flow_over_the_crest(tmp_path):
+    """A 1.5 d bump (cos^2, wavelength 40 d) on a porous bed under a 15 d deep flow driven by the top stress.
+
+    Expectation: over the crest the flow at a given height above the local bed is faster than over the
+    trough (sign), by less than the depth-limited continuity bound H/(H - h) - 1 = 11 % at the top and by
+    more near the bed, where the crest sits in faster fluid (the trough is sheltered). The case's top is open
+    (p = 0, zero-gradient U), so the column flux is not exactly conserved (measured 1.2 %) and the inviscid
+    estimate is an upper bound for the top, not a target. Measured: u(z_b + 2)/.. = 1.94, u(z_b + 4)/.. = 1.24,
+    u_top ratio 1.0014."""
+    faces, x, zb, _, _, prof = _channel(tmp_path, 20, 1.5)
+    ic, it = int(np.argmin(np.abs(x - L / 2))), 0
+    ratio = {dz: np.interp(zb[ic] + dz, faces, prof.u[ic]) / np.interp(zb[it] + dz, faces, prof.u[it])
+             for dz in (2.0, 4.0)}
+    assert ratio[2.0] > ratio[4.0] > 1.05
+    assert ratio[4.0] < 1.6
+    top = prof.u[ic, -1] / prof.u[it, -1]
+    assert 1.0 < top < (faces[-1] - zb[it]) / (faces[-1] - zb[ic])
+    assert prof.change < 1e-3                                    # the calls have converged
