@@ -4,12 +4,13 @@ Physics: steady transport over a flat bed of ~8 grain layers, s = 2.65, Ga = 50 
 example; s^(1/2) Ga = 81, s^(1/4) Ga = 64, so Eq. (1) and vx*_t = 2 sqrt(Theta_t)/kappa should hold).
 Non-dimensional groups: s, Ga, Theta (swept), slope 0.
 
-Reduced sizes (this machine, 2 cores, about an hour in total; to be confirmed once the simulation exists):
-- domain: length 200 d (the paper: 1181 d), quasi-2D slab 1 d wide, ~8 bed layers (~1600 grains);
-- per Theta: DURATION = 300 sqrt(d/g~) simulated, of which the first TRANSIENT = 100 are discarded
-  (the analysis starts at summary.json ``steady_from`` when the run writes it, else at ``--start``);
+Reduced sizes (this machine: 2 shared cores, ~15 min CPU for the whole sweep):
+- domain: length 100 d (the paper: 1181 d), quasi-2D slab 1 d wide, 8.5 bed layers (850 grains), height 60 d;
+- per Theta: DURATION = 200 sqrt(d/g~) simulated (~1.5-3 min wall each); the analysis starts at
+  max(summary.json ``steady_from``, TRANSIENT = 50) (``--start`` is the floor);
 - Theta = 0.08, 0.12, 0.2, 0.3, 0.45 (paper threshold at this condition ~0.03-0.05).
-Files: run.h5 snapshots every 0.5 sqrt(d/g~) (400 snapshots of ~1600 grains plus contacts, ~100 MB per run).
+Files: run.h5 snapshots every 0.5 sqrt(d/g~) (400 snapshots of 850 grains plus contacts, ~30 MB per run).
+Runs that already have a summary.json are not rerun (the sweep resumes).
 
 Run:  .venv/bin/python benchmarks/reproduce_paper.py [--dry-run] [--out runs/sweep] [--results docs/results]
 Then: ``docs/results/`` holds report.md, fit.json and the figures.
@@ -25,10 +26,11 @@ from pathlib import Path
 # Scene
 SCENE = "examples/fluvial.toml"
 THETAS = (0.08, 0.12, 0.2, 0.3, 0.45)
-DOMAIN_LENGTH = 200.0  # [d]
-DURATION = 300.0  # [sqrt(d/g~)]
-TRANSIENT = 100.0  # [sqrt(d/g~)] discarded before averaging
+DOMAIN_LENGTH = 100.0  # [d]
+DURATION = 200.0  # [sqrt(d/g~)]
+TRANSIENT = 50.0  # [sqrt(d/g~)] discarded at least (steady_from when later)
 SNAPSHOT_EVERY = 0.5  # [sqrt(d/g~)]
+BED_CACHE = "/tmp/beds"  # settled beds are shared by all Theta (same domain, seed)
 
 
 def run_commands(out: Path, python: str) -> list[list[str]]:
@@ -38,23 +40,25 @@ def run_commands(out: Path, python: str) -> list[list[str]]:
     for th in THETAS:
         cmds.append([exe, "run", SCENE, "--out", str(out / f"theta_{th:g}"), "--set", f"physics.Theta={th:g}",
                      "--set", f"run.duration={DURATION:g}", "--set", f"domain.length={DOMAIN_LENGTH:g}",
-                     "--set", f"run.snapshot_interval={SNAPSHOT_EVERY:g}"])
+                     "--set", f"run.snapshot_interval={SNAPSHOT_EVERY:g}", "--set", "run.vtk_interval=0",
+                     "--set", f"run.bed_cache={BED_CACHE}"])
     return cmds
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=Path("runs/sweep"))
-    p.add_argument("--results", type=Path, default=Path("docs/results"))
+    p.add_argument("--results", type=Path, default=Path("docs/results/fluvial_s2.65_Ga50"))
     p.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     p.add_argument("--skip-runs", action="store_true", help="only analyse existing runs")
     args = p.parse_args(argv)
     # Simulation
-    cmds = [] if args.skip_runs else run_commands(args.out, sys.executable)
+    cmds = [] if args.skip_runs else [c for c in run_commands(args.out, sys.executable)
+                                      if not (Path(c[c.index("--out") + 1]) / "summary.json").exists()]
     analyze = [sys.executable, "-c", "import sys; from postprocess.cli import analyze_main; "
                "sys.exit(analyze_main(sys.argv[1:]))",
                *[str(args.out / f"theta_{th:g}") for th in THETAS], "--out", str(args.results),
-               "--start", f"{TRANSIENT:g}"]
+               "--start", f"{TRANSIENT:g}", "--start-rule", "max"]
     # Run
     for c in cmds + [analyze]:
         print(shlex.join(c), flush=True)

@@ -30,6 +30,8 @@ def _analyze_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--start", type=float, default=None,
                    help="first time to analyse [sqrt(d/g~)] (default: summary.json steady_from, else 0)")
+    p.add_argument("--start-rule", choices=("given", "max"), default="given",
+                   help="given: start at --start; max: at max(--start, summary.json steady_from)")
     p.add_argument("--stride", type=int, default=1, help="use every n-th snapshot")
     p.add_argument("--bins", choices=("merge", "geometric", "uniform"), default="merge",
                    help="box rule in rarefied regions (see BinningRule)")
@@ -39,6 +41,8 @@ def _analyze_parser() -> argparse.ArgumentParser:
     p.add_argument("--growth", type=float, default=1.2, help="geometric: box height ratio")
     p.add_argument("--zc-offset", type=float, default=None,
                    help="z_c - z_r [d] (default: from the collapse across runs, else 0)")
+    p.add_argument("--zr-window", type=float, default=0.25,
+                   help="half-width of the local line fit for d<v_x>/dz in the z_r rule [d] (0: centred differences)")
     p.add_argument("--no-figures", action="store_true")
     return p
 
@@ -67,8 +71,13 @@ def analyze_main(argv: list[str] | None = None) -> int:
         except (FileNotFoundError, KeyError, ValueError) as e:
             print(f"demcouple analyze: {rd}: {e}", file=sys.stderr)
             return 2
-        start = None if args.start is None else int(np.searchsorted(run.snapshot_t, args.start))
-        prof, res = analyze_run(run, start=start, stride=args.stride, rule=rule, zc_offset=args.zc_offset or 0.0)
+        t0 = args.start
+        if t0 is not None and args.start_rule == "max":
+            sf = run.summary.get("steady_from") if run.summary.get("steady", True) else None
+            t0 = max(t0, float(sf)) if sf is not None else t0
+        start = None if t0 is None else int(np.searchsorted(run.snapshot_t, t0))
+        prof, res = analyze_run(run, start=start, stride=args.stride, rule=rule, zc_offset=args.zc_offset or 0.0,
+                                zr_window=args.zr_window)
         name = Path(rd).resolve().name
         if name in names:
             name = f"{k:03d}_{name}"

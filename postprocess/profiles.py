@@ -263,15 +263,30 @@ class ProfileAccumulator:
         [rho_p d^3], [d].
     gravity : ndarray, shape (3,)
         Body acceleration added to fluid_force/m to give the non-contact acceleration a [g~].
+    added_mass_ratio : float
+        epsilon = C_a rho_f/rho_p when the run had added mass (inertial mass m (1 + epsilon)), else 0.
+    fixed : ndarray, shape (n_particles,), bool, optional
+        Glued grains.
+
+    Non-contact acceleration ``a`` (so that m a + F^c = m dv/dt with the grain mass m, as in the paper):
+
+    - mobile grains: a = F^d/m + g + a^am, with the added-mass force -epsilon m dv/dt and
+      dv/dt = (F^c + F^d + m g) / (m (1 + epsilon)) (the simulation carries added mass in the inertial
+      mass; ``fluid_force`` is drag only), i.e. a = [(F^d/m + g) - epsilon F^c/m] / (1 + epsilon);
+    - glued grains: dv/dt = 0, so a = -F^c/m (drag, gravity and the glue's support force).
+    Without this the momentum balance dP_zi/dz = rho_p phi <a_i> misses -epsilon dP^kin_zi/dz in the
+    transport layer (~8 % of tau for s = 2.65) and fails inside the glued layer.
     """
 
-    def __init__(self, edges, area, mass, radius, gravity):
+    def __init__(self, edges, area, mass, radius, gravity, added_mass_ratio=0.0, fixed=None):
         self.edges = np.asarray(edges, float)
         self.area = float(area)
         self.mass = np.asarray(mass, float)
         self.radius = np.asarray(radius, float)
         self.volume = 4.0 / 3.0 * np.pi * self.radius ** 3
         self.gravity = np.asarray(gravity, float)
+        self.added_mass_ratio = float(added_mass_ratio)
+        self.fixed = np.zeros(self.mass.size, bool) if fixed is None else np.asarray(fixed, bool)
         n = self.edges.size - 1
         self.n = n
         self.n_samples = 0
@@ -288,14 +303,22 @@ class ProfileAccumulator:
         flat = values.reshape(values.shape[0], -1)
         return np.asarray(mat @ flat).reshape((self.n,) + values.shape[1:])
 
+    def noncontact_acceleration(self, contact_force, fluid_force) -> np.ndarray:
+        """Per-grain non-contact acceleration a (class docstring), shape (n_particles, 3) [g~]."""
+        m = self.mass[:, None]
+        eps = self.added_mass_ratio
+        a = (np.asarray(fluid_force, float) / m + self.gravity - eps * np.asarray(contact_force, float) / m) / (1 + eps)
+        a[self.fixed] = -np.asarray(contact_force, float)[self.fixed] / m[self.fixed]
+        return a
+
     def add(self, position, velocity, contact_force, fluid_force, pair_i, pair_j, pair_force, pair_branch):
         """Add one sample (arrays as in ``reader.Snapshot``)."""
         S, m = self.S, self.mass
         z = np.asarray(position)[:, 2]
         v = np.asarray(velocity, float)
-        a = np.asarray(fluid_force, float) / m[:, None] + self.gravity
         fc = np.asarray(contact_force, float)
         fd = np.asarray(fluid_force, float)
+        a = self.noncontact_acceleration(fc, fd)
         k = _box_index(self.edges, z)
         inb = np.nonzero(k >= 0)[0]
         kb = k[inb]
@@ -365,7 +388,7 @@ class ProfileAccumulator:
 
 
 def compute_profiles(samples: Iterable, mass, radius, area: float, gravity, edges=None,
-                     rule: BinningRule = BinningRule()) -> Profiles:
+                     rule: BinningRule = BinningRule(), added_mass_ratio: float = 0.0, fixed=None) -> Profiles:
     """Profiles from an iterable of samples (objects with the ``reader.Snapshot`` fields).
 
     When ``edges`` is None the samples are consumed twice (first pass: centres for ``make_edges``), so pass
@@ -377,7 +400,7 @@ def compute_profiles(samples: Iterable, mass, radius, area: float, gravity, edge
         zs = np.concatenate([np.asarray(s.position)[:, 2] for s in samples])
         vol = np.tile(4.0 / 3.0 * np.pi * radius ** 3, len(samples))
         edges = make_edges(zs, vol, area, len(samples), rule)
-    acc = ProfileAccumulator(edges, area, mass, radius, gravity)
+    acc = ProfileAccumulator(edges, area, mass, radius, gravity, added_mass_ratio, fixed)
     for s in samples:
         acc.add(s.position, s.velocity, s.contact_force, s.fluid_force, s.pair_i, s.pair_j, s.pair_force,
                 s.pair_branch)

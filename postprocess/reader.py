@@ -30,7 +30,8 @@ class Snapshot:
     contact_force : ndarray, shape (n_particles, 3)
         Total contact force on each grain (walls included) [rho_p g~ d^3].
     fluid_force : ndarray, shape (n_particles, 3)
-        Drag + added mass (no gravity, no buoyancy) [rho_p g~ d^3].
+        Drag only (no gravity, buoyancy or added mass: the simulation carries added mass in the inertial
+        mass m (1 + C_a/s), see ``RunData.added_mass_ratio``) [rho_p g~ d^3].
     pair_i, pair_j : ndarray, shape (n_contacts,), int
         Contact pairs (each pair once).
     pair_force : ndarray, shape (n_contacts, 3)
@@ -104,6 +105,19 @@ class RunData:
         alpha = math.radians(self.slope_deg)
         g_full = self.s / (self.s - 1.0)
         return np.array([g_full * math.sin(alpha), 0.0, -math.cos(alpha)])
+
+    @property
+    def added_mass_ratio(self) -> float:
+        """epsilon = C_a rho_f/rho_p (C_a = 0.5) when the run had added mass, else 0.
+
+        From the stored scene: ``resolved.added_mass_enabled`` when present, else ``physics.added_mass``
+        ("auto" = on for s < 100, the simulation's rule)."""
+        res = self.scene.get("resolved", {}) if isinstance(self.scene, dict) else {}
+        on = res.get("added_mass_enabled")
+        if on is None:
+            am = (self.scene.get("physics") or {}).get("added_mass", "auto")
+            on = self.s < 100.0 if am == "auto" else bool(am)
+        return 0.5 / self.s if on else 0.0
 
     def snapshots(self, start: int = 0, stop: int | None = None, stride: int = 1) -> Iterator[Snapshot]:
         """Yield snapshots ``start:stop:stride`` one at a time (memory: one snapshot)."""
@@ -182,6 +196,9 @@ def read_run(run_dir: str | Path) -> RunData:
             raise ValueError(f"{h5}: format_version {version} not supported (expected 1)")
         scene = json.loads(_as_str(f.attrs["scene_json"]))
         par = scene_parameters(scene)
+        res_area = (scene.get("resolved") or {}).get("area")
+        if res_area:
+            par["area"] = float(res_area)
         p = f["particles"]
         radius = p["radius"][...].astype(float)
         mass = p["mass"][...].astype(float)

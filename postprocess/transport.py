@@ -16,7 +16,7 @@ import numpy as np
 from .profiles import BinningRule, Profiles, ProfileAccumulator, make_edges
 
 __all__ = ["TransportResult", "bed_elevation", "dissipation_split", "transport_layer_thickness",
-           "momentum_balance", "block_sem", "analyze_samples", "analyze_run"]
+           "momentum_balance", "momentum_balance_residual", "block_sem", "analyze_samples", "analyze_run"]
 
 
 @dataclass(frozen=True)
@@ -29,6 +29,10 @@ class TransportResult:
     and -int Gamma^d_(xz) dz + Q (a_z^q + g~ cos alpha)/2. ``balance_residual`` =
     (Q* cos(alpha)/2 - D_c* - D_d*) / (Q* cos(alpha)/2). z_c = z_r + ``zc_offset`` (single-run rule; the
     multi-run collapse of ``scaling.fit_zc_collapse`` gives the offset). ``mu_b`` = -P_zx(z_r)/P_zz(z_r).
+    Supplement Eqs. S19: ``P_zz_zr`` ~ M g~ cos(alpha), ``-P_zx_zr`` = tau - ``tau_f_zr`` + M g sin(alpha)
+    (``tau_f_zr`` from ``/fluid/tau_f`` averaged over the same window; nan without fluid output).
+    ``momentum_residual_zz``/``_zx``: max over the box edges above the glued layer of
+    |P_zi - (-int_z rho_p phi <a_i>)| / max|P_zi| (``momentum_balance_residual``).
     """
 
     s: float
@@ -60,6 +64,11 @@ class TransportResult:
     h_c: float
     D_c_up_star_zc: float
     D_c_down_star_zc: float
+    P_zz_zr: float = float("nan")
+    P_zx_zr: float = float("nan")
+    tau_f_zr: float = float("nan")
+    momentum_residual_zz: float = float("nan")
+    momentum_residual_zx: float = float("nan")
 
     def to_dict(self) -> dict:
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
@@ -75,18 +84,47 @@ def block_sem(x: np.ndarray, n_blocks: int = 10) -> float:
     return float(blocks.std(ddof=1) / math.sqrt(nb))
 
 
-def bed_elevation(prof: Profiles) -> float:
+ZR_WINDOW = 0.25  # [d] half-width of the local line fit that gives d<v_x>/dz for z_r
+
+
+def bed_elevation(prof: Profiles, window: float = ZR_WINDOW) -> float:
     """z_r: the height of the maximum of P_zz d<v_x>/dz (supplement, "Bed surface elevation") [d].
 
-    d<v_x>/dz by centred differences on the centres of the non-empty boxes (``numpy.gradient``); z_r is the
-    centre of the box with the largest product, so its resolution is the box height (0.05 d in the bed).
+    Stated rule: d<v_x>/dz at each non-empty box centre is the slope of a mass-weighted (phi dz) least-squares
+    line through the <v_x> of the boxes whose centres lie within +-``window`` of it (centred differences of the
+    neighbouring non-empty boxes where the window holds fewer than 3 boxes, or for ``window`` <= 0: the raw
+    estimate, whose box-scale noise makes the argmax jump between layers by ~0.5 d at 300 snapshots); z_r is the
+    vertex of the parabola through the largest product and its two neighbours when these are the adjacent
+    boxes (clipped to them), else the centre of the box with the largest product.
     """
     ok = prof.count > 0
     z, vx, pzz = prof.z[ok], prof.vel[ok, 0], prof.P[ok, 2, 2]
+    w = (prof.phi * prof.dz)[ok]
     if z.size < 3:
         return float("nan")
-    prod = pzz * np.gradient(vx, z)
-    return float(z[int(np.nanargmax(prod))])
+    grad = np.gradient(vx, z)
+    if window > 0:
+        for k in range(z.size):
+            sel = np.abs(z - z[k]) <= window + 1e-9
+            if sel.sum() < 3:
+                continue  # too few boxes in the window: keep the centred difference
+            ww, zz, vv = w[sel], z[sel], vx[sel]
+            zm = np.sum(ww * zz) / np.sum(ww)
+            vm = np.sum(ww * vv) / np.sum(ww)
+            den = np.sum(ww * (zz - zm) ** 2)
+            grad[k] = np.sum(ww * (zz - zm) * (vv - vm)) / den if den > 0 else np.nan
+    prod = pzz * grad
+    k = int(np.nanargmax(prod))
+    adjacent = 0 < k < z.size - 1 and z[k + 1] - z[k - 1] <= (prof.dz[ok][k - 1] + 2 * prof.dz[ok][k]
+                                                               + prof.dz[ok][k + 1]) / 2 + 1e-9
+    if adjacent and np.all(np.isfinite(prod[k - 1:k + 2])):
+        (x0, x1, x2), (y0, y1, y2) = z[k - 1:k + 2], prod[k - 1:k + 2]
+        den = (x0 - x1) * (x0 - x2) * (x1 - x2)
+        a = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / den
+        b = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / den
+        if a < 0:
+            return float(np.clip(-b / (2 * a), x0, x2))
+    return float(z[k])
 
 
 def dissipation_split(prof: Profiles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -130,13 +168,28 @@ def momentum_balance(prof: Profiles) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return prof.edges[1:-1], P_edge, load[1:]
 
 
+def momentum_balance_residual(prof: Profiles, z_min: float = -np.inf) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(P_zi - load_i)/scale_i at the interior edges above ``z_min``, scale_i = max |P_zi| there.
+
+    Returns ``z (n,)``, ``residual (n, 3)`` and ``scale (3,)``; component y is 0/0 -> nan in quasi-2D.
+    Use ``z_min`` = top of the glued layer: the bottom-wall contacts are not in the pair list.
+    """
+    z, P, load = momentum_balance(prof)
+    keep = z >= z_min
+    z, P, load = z[keep], P[keep], load[keep]
+    scale = np.abs(P).max(axis=0) if z.size else np.full(3, np.nan)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return z, (P - load) / scale, scale
+
+
 def _interp_edges(edges: np.ndarray, values: np.ndarray, z: float) -> float:
     return float(np.interp(z, edges, values))
 
 
 def analyze_samples(samples: Callable[[], Iterable], mass, radius, area: float, s: float, Ga: float = float("nan"),
                     Theta: float = float("nan"), slope_deg: float = 0.0, rule: BinningRule = BinningRule(),
-                    zc_offset: float = 0.0, n_blocks: int = 10) -> tuple[Profiles, TransportResult]:
+                    zc_offset: float = 0.0, n_blocks: int = 10, added_mass_ratio: float = 0.0,
+                    fixed=None, zr_window: float = ZR_WINDOW) -> tuple[Profiles, TransportResult]:
     """Profiles and transport numbers from samples of a steady run.
 
     Parameters
@@ -153,6 +206,8 @@ def analyze_samples(samples: Callable[[], Iterable], mass, radius, area: float, 
         Box rule of the profiles.
     zc_offset : float
         z_c - z_r [d] for D^c-up/down(z_c) and h_c.
+    added_mass_ratio, fixed
+        epsilon = C_a/s when the run had added mass, and the glued grains (``ProfileAccumulator``).
     """
     mass = np.asarray(mass, float)
     radius = np.asarray(radius, float)
@@ -166,7 +221,7 @@ def analyze_samples(samples: Callable[[], Iterable], mass, radius, area: float, 
     vol = 4.0 / 3.0 * np.pi * radius ** 3
     edges = make_edges(zs.ravel(), np.tile(vol, n_s), area, n_s, rule)
     # pass 2: profiles and per-sample sums
-    acc = ProfileAccumulator(edges, area, mass, radius, gravity)
+    acc = ProfileAccumulator(edges, area, mass, radius, gravity, added_mass_ratio, fixed)
     Q_t, Dc_t, Dd_t = np.zeros(n_s), np.zeros(n_s), np.zeros(n_s)
     for k, smp in enumerate(samples()):
         v = np.asarray(smp.velocity, float)
@@ -177,7 +232,7 @@ def analyze_samples(samples: Callable[[], Iterable], mass, radius, area: float, 
         Dc_t[k] = np.sum(0.5 * (fc[:, 0] * v[:, 2] + fc[:, 2] * v[:, 0])) / area
         Dd_t[k] = np.sum(0.5 * (fd[:, 0] * v[:, 2] + fd[:, 2] * v[:, 0])) / area
     prof = acc.result()
-    z_r = bed_elevation(prof)
+    z_r = bed_elevation(prof, zr_window)
     M_t = np.sum(np.where(zs >= z_r, mass[None, :], 0.0), axis=1) / area
     rs = math.sqrt(s)
     Q, M, Dc, Dd = Q_t.mean(), M_t.mean(), Dc_t.mean(), Dd_t.mean()
@@ -206,6 +261,10 @@ def analyze_samples(samples: Callable[[], Iterable], mass, radius, area: float, 
     mu_b = float(-Pzx / Pzz) if Pzz != 0 else float("nan")
     z_c = z_r + zc_offset
     e, d_up, d_down = dissipation_split(prof)
+    fixed_arr = np.zeros(mass.size, bool) if fixed is None else np.asarray(fixed, bool)
+    z_min = float(2.0 * radius[fixed_arr].max() + 0.1) if fixed_arr.any() else -np.inf
+    _, mres, _ = momentum_balance_residual(prof, z_min)
+    mres = np.abs(mres)
     result = TransportResult(
         s=s, Ga=Ga, Theta=Theta, slope_deg=slope_deg, area=area, n_samples=n_s, z_r=z_r, Q=float(Q), M=float(M),
         vx=float(vx), Q_star=float(Q / rs), Q_star_err=block_sem(Q_t, n_blocks) / rs, M_star=float(M),
@@ -214,17 +273,31 @@ def analyze_samples(samples: Callable[[], Iterable], mass, radius, area: float, 
         D_d_star_err=block_sem(Dd_t, n_blocks) / rs, D_c_star_S=Dc_S / rs, D_d_star_S=Dd_S / rs,
         balance_residual=residual, balance_residual_err=float(residual_err), mu_b=mu_b, z_c=float(z_c),
         h_c=transport_layer_thickness(prof, z_c), D_c_up_star_zc=_interp_edges(e, d_up, z_c) / rs,
-        D_c_down_star_zc=_interp_edges(e, d_down, z_c) / rs)
+        D_c_down_star_zc=_interp_edges(e, d_down, z_c) / rs, P_zz_zr=float(Pzz), P_zx_zr=float(Pzx),
+        momentum_residual_zz=float(np.nanmax(mres[:, 2])) if mres.size else float("nan"),
+        momentum_residual_zx=float(np.nanmax(mres[:, 0])) if mres.size else float("nan"))
     return prof, result
 
 
 def analyze_run(run, start: int | None = None, stop: int | None = None, stride: int = 1,
-                rule: BinningRule = BinningRule(), zc_offset: float = 0.0) -> tuple[Profiles, TransportResult]:
+                rule: BinningRule = BinningRule(), zc_offset: float = 0.0,
+                zr_window: float = ZR_WINDOW) -> tuple[Profiles, TransportResult]:
     """``analyze_samples`` on a ``reader.RunData`` (snapshots from ``run.steady_start()`` unless ``start``)."""
     first = run.steady_start() if start is None else start
 
     def samples():
         return run.snapshots(first, stop, stride)
 
-    return analyze_samples(samples, run.mass, run.radius, run.area, run.s, run.Ga, run.Theta, run.slope_deg,
-                           rule=rule, zc_offset=zc_offset)
+    prof, res = analyze_samples(samples, run.mass, run.radius, run.area, run.s, run.Ga, run.Theta, run.slope_deg,
+                                rule=rule, zc_offset=zc_offset, added_mass_ratio=run.added_mass_ratio,
+                                fixed=run.fixed, zr_window=zr_window)
+    fl = run.fluid
+    if {"t", "z", "tau_f"} <= set(fl) and run.n_snapshots > first and fl["t"].size:
+        import dataclasses
+
+        sel = fl["t"] >= run.snapshot_t[first]
+        if sel.any():
+            zc = 0.5 * (fl["z"][1:] + fl["z"][:-1])
+            tau_f = float(np.interp(res.z_r, zc, fl["tau_f"][sel].mean(axis=0)))
+            res = dataclasses.replace(res, tau_f_zr=tau_f)
+    return prof, res
