@@ -49,8 +49,8 @@ SNAPSHOT_VECTORS = {
     "velocity": ("sqrt(g~ d)", "grain velocities"),
     "omega": ("sqrt(g~/d)", "angular velocities"),
     "contact_force": ("rho_p g~ d^3", "total contact force on each grain (walls included)"),
-    "fluid_force": ("rho_p g~ d^3", "drag on each grain (buoyancy and gravity excluded; added mass is in "
-                                    "the inertial mass)"),
+    "fluid_force": ("rho_p g~ d^3", "drag + added-mass force on each grain (buoyancy and gravity "
+                                    "excluded): m dv/dt = contact_force + m g + fluid_force"),
 }
 log = logging.getLogger(__name__)
 
