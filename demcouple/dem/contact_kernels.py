@@ -9,6 +9,7 @@ import math
 
 from demcouple._jit import jit_parallel, prange
 from demcouple.dem.contact_laws import normal_force, tangential_force
+from demcouple.dem.periodic import minimum_image
 
 
 @jit_parallel
@@ -26,11 +27,8 @@ def compute_pair_forces(position, velocity, omega, radius, inv_mass, row_start, 
     for i in prange(n_rows):
         for p in range(row_start[i], row_start[i + 1]):
             j = pair_j[p]
-            dx = position[j, 0] - position[i, 0]
-            dx -= length * round(dx / length)
-            dy = position[j, 1] - position[i, 1]
-            if width > 0.0:
-                dy -= width * round(dy / width)
+            dx = minimum_image(position[j, 0] - position[i, 0], length)
+            dy = minimum_image(position[j, 1] - position[i, 1], width)
             dz = position[j, 2] - position[i, 2]
             r_sum = radius[i] + radius[j]
             dist2 = dx * dx + dy * dy + dz * dz

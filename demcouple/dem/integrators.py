@@ -8,7 +8,15 @@ One DEM step (see Simulation.run):
 Without drag and damping the scheme is symplectic and second order. Gravity enters as the force m g
 (m the grain mass) divided by the inertial mass, so added mass slows every acceleration alike.
 """
-from demcouple._jit import jit_parallel, prange
+from demcouple._jit import jit, jit_parallel, prange
+
+
+@jit
+def half_kick(i, force, torque, mass, inv_mass, inv_inertia, gravity, dt, k):
+    """Velocity and spin increments of grain i, component k, over dt/2: (F inv_m + m g inv_m, T/I) dt/2."""
+    dv = 0.5 * dt * inv_mass[i] * (force[i, k] + mass[i] * gravity[k])
+    dw = 0.5 * dt * inv_inertia[i] * torque[i, k]
+    return dv, dw
 
 
 @jit_parallel
@@ -25,12 +33,8 @@ def kick_drift(position, velocity, omega, force, torque, mass, inv_mass, inv_ine
     for i in prange(n):
         if fixed[i] != 0:
             continue
-        h = 0.5 * dt * inv_mass[i]
-        hg = 0.5 * dt * mass[i] * inv_mass[i]
-        hi = 0.5 * dt * inv_inertia[i]
         for k in range(3):
-            dv = h * force[i, k] + hg * gravity[k]
-            dw = hi * torque[i, k]
+            dv, dw = half_kick(i, force, torque, mass, inv_mass, inv_inertia, gravity, dt, k)
             velocity[i, k] += dv
             omega[i, k] += dw
             velocity_predicted[i, k] = velocity[i, k] + dv
@@ -58,9 +62,7 @@ def kick(velocity, omega, force, torque, mass, inv_mass, inv_inertia, fixed, gra
     for i in prange(n):
         if fixed[i] != 0:
             continue
-        h = 0.5 * dt * inv_mass[i]
-        hg = 0.5 * dt * mass[i] * inv_mass[i]
-        hi = 0.5 * dt * inv_inertia[i]
         for k in range(3):
-            velocity[i, k] += h * force[i, k] + hg * gravity[k]
-            omega[i, k] += hi * torque[i, k]
+            dv, dw = half_kick(i, force, torque, mass, inv_mass, inv_inertia, gravity, dt, k)
+            velocity[i, k] += dv
+            omega[i, k] += dw

@@ -17,6 +17,7 @@ import math
 import numpy as np
 
 from demcouple._jit import jit, jit_parallel, prange
+from demcouple.dem.periodic import minimum_image
 
 
 @jit
@@ -74,11 +75,8 @@ def _visit_candidates(i, position, radius, fixed, order, sorted_keys, cell_size,
                     j = order[s]
                     if j <= i or (fixed[i] != 0 and fixed[j] != 0):
                         continue
-                    ddx = position[j, 0] - xi
-                    ddx -= length * round(ddx / length)
-                    ddy = position[j, 1] - yi
-                    if width > 0.0:
-                        ddy -= width * round(ddy / width)
+                    ddx = minimum_image(position[j, 0] - xi, length)
+                    ddy = minimum_image(position[j, 1] - yi, width)
                     ddz = position[j, 2] - zi
                     cut = radius[i] + radius[j] + skin
                     if ddx * ddx + ddy * ddy + ddz * ddz < cut * cut:
@@ -160,11 +158,8 @@ def max_displacement_squared(position, reference, length, width):
     """Largest squared displacement since the list was built (minimum image in periodic directions)."""
     best = 0.0
     for i in range(position.shape[0]):
-        dx = position[i, 0] - reference[i, 0]
-        dx -= length * round(dx / length)
-        dy = position[i, 1] - reference[i, 1]
-        if width > 0.0:
-            dy -= width * round(dy / width)
+        dx = minimum_image(position[i, 0] - reference[i, 0], length)
+        dy = minimum_image(position[i, 1] - reference[i, 1], width)
         dz = position[i, 2] - reference[i, 2]
         d2 = dx * dx + dy * dy + dz * dz
         if d2 > best:
