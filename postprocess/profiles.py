@@ -208,6 +208,9 @@ class Profiles:
     q : (n, 3, 3, 3) heat flux q_ijk (Eq. S9)
     contact_power, drag_power : (n,) (1/Delta)<sum F^c_(x v_z) delta(z - z^n)> and the fluid-force analogue
     count : (n,) particle samples per box;  n_samples : int;  area : float [d^2]
+    load : (n, 3) box average over z of -int_z^top rho_p phi <a_i> dz' (the right side of the integrated
+        momentum balance, exact per grain centre: a grain in the box counts for the part of the box below it),
+        to compare with the box values of P_zi; for the contact part the comparison is an identity per sample
     """
 
     edges: np.ndarray
@@ -229,6 +232,7 @@ class Profiles:
     count: np.ndarray
     n_samples: int
     area: float
+    load: np.ndarray | None = None
 
     def table(self) -> tuple[list[str], np.ndarray]:
         """Column names and a (n, n_columns) array for CSV output."""
@@ -264,7 +268,9 @@ class ProfileAccumulator:
     gravity : ndarray, shape (3,)
         Body acceleration added to fluid_force/m to give the non-contact acceleration a [g~].
     added_mass_ratio : float
-        epsilon = C_a rho_f/rho_p when the run had added mass (inertial mass m (1 + epsilon)), else 0.
+        epsilon = C_a rho_f/rho_p when the run had added mass carried in the inertial mass m (1 + epsilon)
+        and ``fluid_force`` is the drag only (run.h5 before commit 35e0606); 0 when ``fluid_force`` already
+        includes the added-mass force (then m dv/dt = F^c + m g + fluid_force and a = fluid_force/m + g).
     fixed : ndarray, shape (n_particles,), bool, optional
         Glued grains.
 
@@ -293,7 +299,7 @@ class ProfileAccumulator:
         self.S = {k: np.zeros((n,) + shp) for k, shp in {
             "count": (), "vol": (), "vol_slice": (), "m": (), "mz": (), "mv": (3,), "mvv": (3, 3),
             "mvvv": (3, 3, 3), "ma": (3,), "mav": (3, 3), "con": (3, 3), "con_v": (3, 3, 3),
-            "gam_c": (3, 3), "pc": (), "pd": ()}.items()}
+            "gam_c": (3, 3), "pc": (), "pd": (), "ma_frac": (3,)}.items()}
 
     def _deposit(self, rows: np.ndarray, boxes: np.ndarray, weights: np.ndarray, values: np.ndarray) -> np.ndarray:
         """sum over rows of weights * values[rows] into boxes -> (n, ...) ."""
@@ -332,6 +338,8 @@ class ProfileAccumulator:
             "pc": (ones, (0.5 * (fc[:, 0] * v[:, 2] + fc[:, 2] * v[:, 0]))[:, None]),
             "pd": (ones, (0.5 * (fd[:, 0] * v[:, 2] + fd[:, 2] * v[:, 0]))[:, None]),
         }
+        frac = (z[inb] - self.edges[kb]) / (self.edges[kb + 1] - self.edges[kb])
+        particle_values["ma_frac"] = (m[inb] * frac, a)
         for key, (w, vals) in particle_values.items():
             S[key] += self._deposit(inb, kb, w, vals).reshape(S[key].shape)
         S["vol_slice"] += sphere_slice_volumes(self.edges, z, self.radius)
@@ -380,11 +388,14 @@ class ProfileAccumulator:
         q = 0.5 * rho_phi[:, None, None, None] * third + q_con
         gamma_c = -S["gam_c"] / vol_norm[:, None, None]
         gamma_d = -rho_phi[:, None, None] * (np.nan_to_num(av) - acc0[:, :, None] * vel0[:, None, :])
+        per_box = S["ma"] / (self.area * n_s)  # int over the box of rho_p phi <a>
+        above = np.concatenate([np.cumsum(per_box[::-1], axis=0)[::-1][1:], np.zeros((1, 3))])
+        load = -(above + S["ma_frac"] / (self.area * n_s))
         return Profiles(edges=self.edges.copy(), z=0.5 * (self.edges[1:] + self.edges[:-1]), dz=dz,
                         z_mass=z_mass, phi=phi, phi_slice=S["vol_slice"] / vol_norm, vel=vel0, acc=acc0,
                         P_kin=P_kin, P_con=P_con, P=P_kin + P_con, gamma_c=gamma_c, gamma_d=gamma_d, q=q,
                         contact_power=S["pc"] / vol_norm, drag_power=S["pd"] / vol_norm, count=S["count"],
-                        n_samples=self.n_samples, area=self.area)
+                        n_samples=self.n_samples, area=self.area, load=load)
 
 
 def compute_profiles(samples: Iterable, mass, radius, area: float, gravity, edges=None,

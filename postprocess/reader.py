@@ -30,8 +30,9 @@ class Snapshot:
     contact_force : ndarray, shape (n_particles, 3)
         Total contact force on each grain (walls included) [rho_p g~ d^3].
     fluid_force : ndarray, shape (n_particles, 3)
-        Drag only (no gravity, buoyancy or added mass: the simulation carries added mass in the inertial
-        mass m (1 + C_a/s), see ``RunData.added_mass_ratio``) [rho_p g~ d^3].
+        Drag, plus the added-mass force in files written after commit 35e0606 (older files: drag only, the
+        added mass sits in the inertial mass m (1 + C_a/s)); see ``RunData.added_mass_correction``.
+        No gravity or buoyancy [rho_p g~ d^3].
     pair_i, pair_j : ndarray, shape (n_contacts,), int
         Contact pairs (each pair once).
     pair_force : ndarray, shape (n_contacts, 3)
@@ -90,6 +91,7 @@ class RunData:
     scene: dict[str, Any]
     snapshot_t: np.ndarray
     fluid: dict[str, np.ndarray] = field(default_factory=dict)
+    fluid_force_description: str = ""
 
     @property
     def n_snapshots(self) -> int:
@@ -118,6 +120,22 @@ class RunData:
             am = (self.scene.get("physics") or {}).get("added_mass", "auto")
             on = self.s < 100.0 if am == "auto" else bool(am)
         return 0.5 / self.s if on else 0.0
+
+    @property
+    def fluid_force_has_added_mass(self) -> bool:
+        """True when ``fluid_force`` already holds the added-mass force (m dv/dt = F^c + m g + fluid_force;
+        run.h5 written at commit 35e0606: "drag + added-mass force on each grain"), False where it is the drag
+        only and the added mass sits in the inertial mass ("drag on each grain ... added mass is in the inertial
+        mass" before, "drag on each grain ...; with added mass on, (1 + 0.5/s) m dv/dt = ..." after 35e0606 was
+        reverted). Read from the dataset's ``description`` attribute."""
+        d = self.fluid_force_description.lower()
+        return "added-mass force" in d  # 35e0606: "drag + added-mass force on each grain ..."
+
+    @property
+    def added_mass_correction(self) -> float:
+        """The epsilon the analysis must still fold into the non-contact acceleration: ``added_mass_ratio`` for
+        drag-only ``fluid_force`` (old files), 0 when ``fluid_force`` includes the added-mass force."""
+        return 0.0 if self.fluid_force_has_added_mass else self.added_mass_ratio
 
     def snapshots(self, start: int = 0, stop: int | None = None, stride: int = 1) -> Iterator[Snapshot]:
         """Yield snapshots ``start:stop:stride`` one at a time (memory: one snapshot)."""
@@ -205,9 +223,10 @@ def read_run(run_dir: str | Path) -> RunData:
         fixed = p["fixed"][...].astype(bool) if "fixed" in p else np.zeros(radius.size, bool)
         ts = {k: f["timeseries"][k][...] for k in f["timeseries"]} if "timeseries" in f else {}
         snap_t = f["snapshots/t"][...] if "snapshots/t" in f else np.zeros(0)
+        ff_desc = _as_str(f["snapshots/fluid_force"].attrs.get("description", "")) if "snapshots/fluid_force" in f else ""
         fluid = {k: f["fluid"][k][...] for k in f["fluid"]} if "fluid" in f else {}
     return RunData(path=run_dir, radius=radius, mass=mass, fixed=fixed, timeseries=ts, summary=summary,
-                   scene=scene, snapshot_t=snap_t, fluid=fluid, **par)
+                   scene=scene, snapshot_t=snap_t, fluid=fluid, fluid_force_description=ff_desc, **par)
 
 
 def _as_str(v: Any) -> str:

@@ -169,13 +169,20 @@ def momentum_balance(prof: Profiles) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
 
 def momentum_balance_residual(prof: Profiles, z_min: float = -np.inf) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(P_zi - load_i)/scale_i at the interior edges above ``z_min``, scale_i = max |P_zi| there.
+    """(P_zi - load_i)/scale_i per box above ``z_min``, scale_i = max |P_zi| there.
 
+    Box form: the box values of P_zi against ``prof.load`` (the box average of -int_z rho_p phi <a_i>), which
+    makes the contact part an identity per sample, so that what is left is statistics and the kinetic part.
+    (The edge form of ``momentum_balance``, box averages interpolated to edges, adds an interpolation error of
+    ~0.7 % of P_zz in a layered bed.) Falls back to the edge form when ``prof.load`` is None.
     Returns ``z (n,)``, ``residual (n, 3)`` and ``scale (3,)``; component y is 0/0 -> nan in quasi-2D.
     Use ``z_min`` = top of the glued layer: the bottom-wall contacts are not in the pair list.
     """
-    z, P, load = momentum_balance(prof)
-    keep = z >= z_min
+    if prof.load is not None:
+        z, P, load = prof.z, prof.P[:, 2, :], prof.load
+    else:
+        z, P, load = momentum_balance(prof)
+    keep = (z >= z_min) & np.isfinite(P).all(axis=1)
     z, P, load = z[keep], P[keep], load[keep]
     scale = np.abs(P).max(axis=0) if z.size else np.full(3, np.nan)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -207,7 +214,8 @@ def analyze_samples(samples: Callable[[], Iterable], mass, radius, area: float, 
     zc_offset : float
         z_c - z_r [d] for D^c-up/down(z_c) and h_c.
     added_mass_ratio, fixed
-        epsilon = C_a/s when the run had added mass, and the glued grains (``ProfileAccumulator``).
+        epsilon = C_a/s when the run had added mass that ``fluid_force`` does not include (old files; 0 when
+        it does, ``RunData.added_mass_correction``), and the glued grains (``ProfileAccumulator``).
     """
     mass = np.asarray(mass, float)
     radius = np.asarray(radius, float)
@@ -289,7 +297,7 @@ def analyze_run(run, start: int | None = None, stop: int | None = None, stride: 
         return run.snapshots(first, stop, stride)
 
     prof, res = analyze_samples(samples, run.mass, run.radius, run.area, run.s, run.Ga, run.Theta, run.slope_deg,
-                                rule=rule, zc_offset=zc_offset, added_mass_ratio=run.added_mass_ratio,
+                                rule=rule, zc_offset=zc_offset, added_mass_ratio=run.added_mass_correction,
                                 fixed=run.fixed, zr_window=zr_window)
     fl = run.fluid
     if {"t", "z", "tau_f"} <= set(fl) and run.n_snapshots > first and fl["t"].size:

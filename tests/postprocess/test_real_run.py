@@ -5,9 +5,10 @@ One small fluvial run per session (module fixture): quasi-2D slab 25 d long, s =
 
 Checks:
 - the local momentum balance dP_zi/dz = rho_p phi <a_i> (integrated from the top: P_zi(z) = -int_z rho_p phi
-  <a_i>) within 3 % of max|P_zi| at every box edge above the glued layer, for i = z and i = x;
+  <a_i>, both as box averages) within 3 % of max|P_zi| in every box above the glued layer, for i = z and x;
 - the paper's Eq. (2), 1/2 Q* = D^c* + D^d*, within 5 %;
-- the supplement relations at z_r: P_zz(z_r) ~ M g~ and -P_zx(z_r) = tau - tau_f(z_r) (Eq. S19a, S19b).
+- the supplement relations at z_r: P_zz(z_r) ~ M g~ and -P_zx(z_r) = tau - tau_f(z_r) (Eq. S19a, S19b), the
+  latter within 10 % of tau (the fluid's source is deposited over grain volumes, the stress uses centres).
 
 Snapshot statistics. The contact terms (P^con, D^c) are sampled at the snapshot instants; in the transport layer
 they are dominated by collisions (contact time 0.022, i.e. a rare event per snapshot), so their error falls only
@@ -29,7 +30,7 @@ import pytest
 
 from postprocess.profiles import ProfileAccumulator
 from postprocess.reader import read_run
-from postprocess.transport import analyze_run, momentum_balance, momentum_balance_residual
+from postprocess.transport import analyze_run, momentum_balance_residual
 
 ROOT = Path(__file__).resolve().parents[2]
 LENGTH = 25.0  # [d]
@@ -63,18 +64,18 @@ def _z_min(run, prof):
 
 
 def _block_residuals(run, start, prof, z_min):
-    """Per-block (P_zi - load_i)/scale_i on the profile's edges, shape (N_BLOCKS, n_edges, 3)."""
+    """Per-block (P_zi - load_i)/scale_i on the profile's boxes, shape (N_BLOCKS, n_boxes, 3)."""
     snaps = list(run.snapshots(start))
     out = []
     for idx in np.array_split(np.arange(len(snaps)), N_BLOCKS):
-        acc = ProfileAccumulator(prof.edges, run.area, run.mass, run.radius, run.gravity, run.added_mass_ratio,
+        acc = ProfileAccumulator(prof.edges, run.area, run.mass, run.radius, run.gravity, run.added_mass_correction,
                                  run.fixed)
         for k in idx:
             s = snaps[k]
             acc.add(s.position, s.velocity, s.contact_force, s.fluid_force, s.pair_i, s.pair_j, s.pair_force,
                     s.pair_branch)
-        z, P, load = momentum_balance(acc.result())
-        out.append((P - load)[z >= z_min])
+        bp = acc.result()
+        out.append((bp.P[:, 2, :] - bp.load)[bp.z >= z_min])
     _, _, scale = momentum_balance_residual(prof, z_min)
     with np.errstate(invalid="ignore", divide="ignore"):  # y: 0/0 in quasi-2D
         return np.array(out) / scale
@@ -83,8 +84,10 @@ def _block_residuals(run, start, prof, z_min):
 def test_run_is_steady_and_transporting(real_run):
     run, start, prof, res = real_run
     assert run.n_snapshots - start >= 300
-    assert res.M_star > 0.05 and res.Q_star > 0.05
-    assert 0.3 < res.vx_star < 3.0
+    # loose on purpose: the transport at this scene moved from Q* = 0.17 (bcdbb6a) to 0.02-0.05 (35e0606, 2760270);
+    # these tests check the analysis, docs/results/README.md the physics
+    assert res.M_star > 0.01 and res.Q_star > 0.005
+    assert 0.1 < res.vx_star < 3.0
     # z_r lies at the top of the dense bed (phi drops below 0.1 within ~1 d above it)
     assert prof.phi[prof.z < res.z_r - 1].max() > 0.5
 
@@ -133,7 +136,9 @@ def test_surface_stresses_match_integral_balances(real_run):
     tau_f = float(np.interp(res.z_r, zc, fl["tau_f"][sel].mean(axis=0)))
     print(f"P_zz(z_r) = {P_zz:.4g}, M = {res.M:.4g}; -P_zx(z_r) = {-P_zx:.4g}, tau - tau_f(z_r) = {THETA - tau_f:.4g}")
     assert P_zz == pytest.approx(res.M, rel=0.15)
-    assert -P_zx == pytest.approx(THETA - tau_f, abs=0.03 * THETA + 0.1 * (THETA - tau_f))
+    # the fluid deposits each grain's force over its volume (sphere slices), the stress counts centres: above z_r
+    # the two differ by the grains straddling z_r (0.0005-0.016 here, up to 8 % of tau)
+    assert -P_zx == pytest.approx(THETA - tau_f, abs=0.1 * THETA)
 
 
 def test_transport_json_round_trip(real_run, tmp_path):
