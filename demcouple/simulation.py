@@ -72,11 +72,6 @@ class Simulation:
         self.coupling_interval = int(scene.fluid.coupling_interval)
         n = state.n
         self.fluid_force = np.zeros((n, 3))
-        # added mass C_a rho_f V of each mobile grain: its force -m_a dv/dt is part of the fluid force (and of the
-        # fluid's momentum source), so that m dv/dt = F_contact + m g + fluid_force holds with the grain mass
-        self.added_mass = np.where(state.fixed == 0, state.mass * ph.added_mass_ratio, 0.0)
-        self.has_added_mass = bool(np.any(self.added_mass > 0.0))
-        self._velocity_at_step_start = np.zeros((n, 3))
         self.beta = np.zeros(n)
         self.u_at_grain = np.zeros(n)
         self.fluid_profile: FluidProfile | None = None
@@ -167,9 +162,6 @@ class Simulation:
         interpolate_velocity(s.position[:, 2], self.z_faces, self.fluid_profile.u, self.u_at_grain)
         apply_drag(s.velocity, s.radius, s.inv_mass, s.fixed, self.u_at_grain, ph.rho_f, ph.nu, ph.drag_c_inf,
                    ph.drag_re_c, self.dt, self.fluid_force, self.beta)
-        if self.has_added_mass:
-            # -m_a dv/dt over this step: the inertial mass m + m_a moved the grain, so the fluid pushed back
-            self.fluid_force -= self.added_mass[:, None] * (s.velocity - self._velocity_at_step_start) / self.dt
         self._deposit()
 
     # ------------------------------------------------------------------ diagnostics
@@ -339,8 +331,6 @@ class Simulation:
                         self.progress.update(self.time, rate, self.steady, t_steady=self.t_steady)
                         last_report, last_step = now, self.step
                 t0 = _time.perf_counter()
-                if self.has_added_mass:
-                    np.copyto(self._velocity_at_step_start, self.state.velocity)
                 self.dem.step_positions()
                 self.dem.step_velocities()
                 t1 = _time.perf_counter()

@@ -49,8 +49,8 @@ SNAPSHOT_VECTORS = {
     "velocity": ("sqrt(g~ d)", "grain velocities"),
     "omega": ("sqrt(g~/d)", "angular velocities"),
     "contact_force": ("rho_p g~ d^3", "total contact force on each grain (walls included)"),
-    "fluid_force": ("rho_p g~ d^3", "drag + added-mass force on each grain (buoyancy and gravity "
-                                    "excluded): m dv/dt = contact_force + m g + fluid_force"),
+    "fluid_force": ("rho_p g~ d^3", "drag on each grain (buoyancy and gravity excluded); with added mass "
+                                    "on, (1 + 0.5/s) m dv/dt = contact_force + m g + fluid_force"),
 }
 log = logging.getLogger(__name__)
 
