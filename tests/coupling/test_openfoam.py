@@ -131,13 +131,16 @@ def test_template_allrun_runs_in_a_copy(tmp_path):
 COUPLED_SCENE = {
     "physics": {"s": 2.65, "Ga": 50.0, "Theta": 0.2},
     "domain": {"dims": "quasi2d", "length": 20.0, "bed_layers": 5.0, "height": 30.0},
-    "run": {"duration": 16.0, "snapshot_interval": 0.0, "vtk_interval": 0.0, "fluid_output_interval": 0.0,
+    "run": {"duration": 60.0, "snapshot_interval": 0.0, "vtk_interval": 0.0, "fluid_output_interval": 0.0,
             "checkpoint_interval": 0.0, "timeseries_interval": 0.1},
     # a coarser column than the default (dz = 0.1, 8 d fine layer, 1.1 stretch: 112 cells) and a long
     # coupling interval (500 steps = 0.56 time units), the same for both backends: ~30 OpenFOAM calls
     "fluid": {"coupling_interval": 500, "grid_dz": 0.1, "grid_fine_height": 8.0, "grid_stretch": 1.1,
               "openfoam": {"n_cells": 112}},
 }
+
+
+STEADY_FROM = 25.0  # [sqrt(d/g~)] after the spin-up of this 5-layer slab (Q* flat from ~20, measured)
 
 
 def _coupled(backend, run_dir, bed_cache):
@@ -173,10 +176,14 @@ def _coupled(backend, run_dir, bed_cache):
 def test_coupled_fluvial_run_gives_the_same_Q_star(tmp_path):
     """Same settled bed, seed, grid and coupling interval: Q* of the two backends within 3 combined sigma.
 
-    The steady state is not reached in 16 time units on this 20 d slab (summary.json then averages the second
-    half, t = 8..16); the criterion is |Q*_of - Q*_builtin| < 3 sqrt(err_of^2 + err_builtin^2) with the
-    block-averaging errors of summary.json. Also printed: how long the two Q*(t) series stay identical
-    (|dQ*| < 1e-6, and < 1 % of Q*) and the OpenFOAM cost per coupling call (run pytest -s to see it)."""
+    The trajectories separate after ~0.5 time units (the solves differ by ~1e-4 u*, and the grains are chaotic),
+    so the two runs are independent realisations: their means are compared over the same steady window
+    (t >= STEADY_FROM; the transient of a 16-unit run made the earlier version of this test a coin toss, a 4 sigma
+    "difference" between two transients at one round-off change), with block-averaging errors:
+    |Q*_of - Q*_builtin| < 3 sqrt(err_of^2 + err_builtin^2). Also printed: how long the two Q*(t) series stay
+    identical and the OpenFOAM cost per coupling call (run pytest -s to see it)."""
+    from demcouple.statistics import block_average
+
     sb, b, _ = _coupled("builtin", tmp_path / "builtin", tmp_path / "beds")
     so, o, calls = _coupled("openfoam", tmp_path / "openfoam", tmp_path / "beds")
     qb, qo = np.asarray(sb.series["Q_star"]), np.asarray(so.series["Q_star"])
@@ -185,10 +192,12 @@ def test_coupled_fluvial_run_gives_the_same_Q_star(tmp_path):
     dq = np.abs(qb[:n] - qo[:n])
     t_same = float(t[np.argmax(dq > 1e-6)]) if np.any(dq > 1e-6) else float(t[n - 1])
     t_close = float(t[np.argmax(dq > 0.01 * b["Q_star"])]) if np.any(dq > 0.01 * b["Q_star"]) else float(t[n - 1])
-    sigma = float(np.hypot(b["Q_star_err"], o["Q_star_err"]))
-    print(f"\nQ* builtin {b['Q_star']:.4f} +- {b['Q_star_err']:.4f}, openfoam {o['Q_star']:.4f} +- "
-          f"{o['Q_star_err']:.4f}; |dQ*| < 1e-6 until t = {t_same:.2f}, < 1 % Q* until t = {t_close:.2f}; OpenFOAM per call: median "
-          f"{np.median(calls):.3f} s, mean {calls.mean():.3f} s over {calls.size} calls, {so.fluid.runs} runs")
-    assert b["Q_star"] > 0.05 and o["Q_star"] > 0.05           # transport happens in both
-    assert abs(o["Q_star"] - b["Q_star"]) < 3.0 * sigma
+    window = t[:n] >= STEADY_FROM
+    mb, mo = block_average(qb[:n][window]), block_average(qo[:n][window])
+    sigma = float(np.hypot(mb.std_error, mo.std_error))
+    print(f"\nQ* (t >= {STEADY_FROM}) builtin {mb.mean:.4f} +- {mb.std_error:.4f}, openfoam {mo.mean:.4f} +- "
+          f"{mo.std_error:.4f}; |dQ*| < 1e-6 until t = {t_same:.2f}, < 1 % Q* until t = {t_close:.2f}; OpenFOAM per call: "
+          f"median {np.median(calls):.3f} s, mean {calls.mean():.3f} s over {calls.size} calls, {so.fluid.runs} runs")
+    assert mb.mean > 0.05 and mo.mean > 0.05           # transport happens in both
+    assert abs(mo.mean - mb.mean) < 3.0 * sigma
     assert t_close >= 0.5   # the first coupling interval (0.56) nearly coincides (solves differ by ~1e-4 u*)
