@@ -8,7 +8,6 @@ threshold, step fit): 0.05 for s < 10 (fluvial), 0.01 otherwise (aeolian); the c
 """
 from __future__ import annotations
 
-import math
 import sys
 import tempfile
 import time
