@@ -14,6 +14,7 @@ from demcouple import __version__
 from demcouple.coupling.averaging import deposit_to_cells, interpolate_velocity
 from demcouple.coupling.backends import FluidProfile, make_fluid_backend
 from demcouple.coupling.fluid_forces import apply_drag
+from demcouple.diagnostics import symmetric_power_sums
 from demcouple.dem.system import ContactParameters, DEMSystem
 from demcouple.io.hdf5 import TIMESERIES, RunFileWriter
 from demcouple.schedules import TimeInterval, WallTimeInterval
@@ -72,6 +73,10 @@ class Simulation:
         self.coupling_interval = int(scene.fluid.coupling_interval)
         n = state.n
         self.fluid_force = np.zeros((n, 3))
+        # for the every-step dissipation sums of Eq. (2) (diagnostics.py): added mass C_a rho_f V per grain
+        self.added_mass = np.where(state.fixed == 0, state.mass * ph.added_mass_ratio, 0.0)
+        self.velocity_before = np.zeros((n, 3))
+        self.dissipation_sums = [0.0, 0.0, 0]  # sum D^c Delta, sum D^d Delta, steps since the last sample
         self.beta = np.zeros(n)
         self.u_at_grain = np.zeros(n)
         self.fluid_profile: FluidProfile | None = None
@@ -181,13 +186,17 @@ class Simulation:
         above = mobile & (s.position[:, 2] > z_bed)
         load = float(np.sum(s.mass[above])) / self.area
         sqrt_s = math.sqrt(self.scene.physics.s)
-        return {"t": self.time, "kinetic_energy": s.kinetic_energy(), "momentum_x_per_area": momentum,
+        dc, dd, n_steps = self.dissipation_sums
+        scale = 1.0 / (max(n_steps, 1) * self.area * sqrt_s)
+        d_c, d_d = (dc * scale, dd * scale) if n_steps else (float("nan"), float("nan"))
+        return {"t": self.time, "D_c_star": d_c, "D_d_star": d_d, "kinetic_energy": s.kinetic_energy(), "momentum_x_per_area": momentum,
                 "n_contacts": float(self.dem.n_contacts()), "Q": momentum, "M": load, "Q_star": momentum / sqrt_s,
                 "M_star": load, "max_overlap": self.dem.max_overlap(), "z_bed": z_bed,
                 "n_top_grains": float(np.count_nonzero(s.position[:, 2] > s.box.height - 2.0))}
 
     def record_sample(self) -> None:
         row = self.sample()
+        self.dissipation_sums = [0.0, 0.0, 0]
         for name, value in row.items():
             self.series[name].append(value)
             self._pending[name].append(value)
@@ -331,6 +340,7 @@ class Simulation:
                         self.progress.update(self.time, rate, self.steady, t_steady=self.t_steady)
                         last_report, last_step = now, self.step
                 t0 = _time.perf_counter()
+                np.copyto(self.velocity_before, self.state.velocity)
                 self.dem.step_positions()
                 self.dem.step_velocities()
                 t1 = _time.perf_counter()
@@ -338,6 +348,12 @@ class Simulation:
                 if self.fluid is not None:
                     self._apply_fluid_forces()
                     self.coupling_seconds += _time.perf_counter() - t1
+                s = self.state
+                dc, dd = symmetric_power_sums(s.force, self.fluid_force, s.velocity, self.velocity_before, s.fixed,
+                                              self.added_mass, self.dt)
+                self.dissipation_sums[0] += dc
+                self.dissipation_sums[1] += dd
+                self.dissipation_sums[2] += 1
                 self.step += 1
                 self.time = self.step * self.dt
                 self._outputs_due()
@@ -368,8 +384,10 @@ class Simulation:
                "code_version": __version__,
                "units": {"Q_star": "Q/(rho_p d sqrt(s g~ d))", "M_star": "M/(rho_p d)", "vx_star": "v/sqrt(s g~ d)",
                          "t": "sqrt(d/g~)"}}
-        for key, name in (("Q_star", "Q_star"), ("M_star", "M_star")):
+        for key, name in (("Q_star", "Q_star"), ("M_star", "M_star"), ("D_c_star", "D_c_star"),
+                          ("D_d_star", "D_d_star")):
             x = np.asarray(self.series[name])[sel]
+            x = x[np.isfinite(x)]
             if x.size >= 16:
                 ba = block_average(x)
                 out[key], out[key + "_err"] = float(ba.mean), float(ba.std_error)
@@ -377,6 +395,10 @@ class Simulation:
                 out[key], out[key + "_err"] = float(x.mean()), float(x.std() / math.sqrt(x.size))
             else:
                 out[key], out[key + "_err"] = float("nan"), float("nan")
+        half_q = 0.5 * out["Q_star"]
+        # paper Eq. (2) (slope 0): 1/2 Q* = D^c* + D^d*, from every-step sums (diagnostics.py)
+        out["energy_balance_residual"] = ((half_q - out["D_c_star"] - out["D_d_star"]) / half_q
+                                          if half_q > 0 else float("nan"))
         q, m = out["Q_star"], out["M_star"]
         out["vx_star"] = q / m if m > 0 else float("nan")
         if m > 0 and q != 0:

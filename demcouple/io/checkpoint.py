@@ -55,6 +55,7 @@ def save_checkpoint(sim, path=None) -> Path:
                       ("timeseries_schedule", "snapshot_schedule", "fluid_schedule", "steady_schedule")},
         "counts": sim.writer.counts() if sim.writer is not None else None,
         "n_particles": s.n,
+        "dissipation_sums": list(sim.dissipation_sums),
     }
     arrays = {"position": s.position, "velocity": s.velocity, "omega": s.omega, "force": s.force,
               "torque": s.torque, "radius": s.radius, "fixed": s.fixed, "wall_spring": sim.dem.wall_spring,
@@ -186,6 +187,8 @@ def _restore(sim, meta: dict, arrays: dict) -> None:
     for name, next_time in meta["schedules"].items():
         getattr(sim, name).next_time = float("inf") if next_time is None else float(next_time)
     sim.series = {name: list(arrays["series_" + name]) for name in TIMESERIES}
+    sim.dissipation_sums = [float(meta["dissipation_sums"][0]), float(meta["dissipation_sums"][1]),
+                            int(meta["dissipation_sums"][2])]
     if sim.fluid is not None:
         sim.fluid_profile = FluidProfile(z=arrays["profile_z"], u=arrays["profile_u"], l_m=arrays["profile_l_m"],
                                          tau_f=arrays["profile_tau_f"], phi=arrays["profile_phi"],

@@ -43,6 +43,9 @@ TIMESERIES = {  # name -> (units, description)
     "max_overlap": ("d", "largest overlap"),
     "z_bed": ("d", "provisional bed surface: highest height with phi >= phi_max/2"),
     "n_top_grains": ("-", "grains within 2 d of the top wall"),
+    "D_c_star": ("-", "contact dissipation rate (1/area) sum F^c_(x v_z) / (rho_p g~ d sqrt(s g~ d)), paper Eq. (2), "
+                      "mean over every DEM step since the previous sample"),
+    "D_d_star": ("-", "fluid-force (drag + added mass) dissipation rate, as D_c_star"),
 }
 SNAPSHOT_VECTORS = {
     "position": ("d", "grain centres"),
