@@ -6,13 +6,9 @@ import subprocess
 import numpy as np
 import pytest
 
-pytestmark = [pytest.mark.openfoam,
-              pytest.mark.skipif(shutil.which("blockMesh") is None,
-                                 reason="OpenFOAM not installed (apt-get install openfoam)")]
+from openfoam_support import GA, NU, OPENFOAM_MARKS, RHO_F, S, TAU, THETA, U_STAR  # noqa: F401
 
-S, GA, THETA = 2.65, 20.0, 0.1
-RHO_F, NU, TAU = 1.0 / S, np.sqrt(S) / GA, THETA
-U_STAR = np.sqrt(TAU / RHO_F)
+pytestmark = OPENFOAM_MARKS
 
 
 @pytest.fixture(scope="module")

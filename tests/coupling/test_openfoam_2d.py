@@ -1,16 +1,10 @@
 """OpenFOAM x-z channel (solve_2d): a uniform bed reproduces the 1D column; a bed bump accelerates the flow."""
-import shutil
 
 import numpy as np
-import pytest
 
-pytestmark = [pytest.mark.openfoam,
-              pytest.mark.skipif(shutil.which("blockMesh") is None,
-                                 reason="OpenFOAM not installed (apt-get install openfoam)")]
+from openfoam_support import GA, NU, OPENFOAM_MARKS, RHO_F, S, TAU, THETA, U_STAR  # noqa: F401
 
-S, GA, THETA = 2.65, 20.0, 0.1
-RHO_F, NU, TAU = 1.0 / S, np.sqrt(S) / GA, THETA
-U_STAR = np.sqrt(TAU / RHO_F)
+pytestmark = OPENFOAM_MARKS
 L = 40.0
 
 
