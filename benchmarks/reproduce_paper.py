@@ -33,14 +33,15 @@ SNAPSHOT_EVERY = 0.5  # [sqrt(d/g~)]
 BED_CACHE = "/tmp/beds"  # settled beds are shared by all Theta (same domain, seed)
 
 
-def run_commands(out: Path, python: str) -> list[list[str]]:
+def run_commands(out: Path, python: str, thetas=THETAS, length: float = DOMAIN_LENGTH,
+                 duration: float = DURATION, snapshot_every: float = SNAPSHOT_EVERY) -> list[list[str]]:
     """``demcouple run`` command lines of the sweep."""
     exe = str(Path(python).with_name("demcouple"))
     cmds = []
-    for th in THETAS:
+    for th in thetas:
         cmds.append([exe, "run", SCENE, "--out", str(out / f"theta_{th:g}"), "--set", f"physics.Theta={th:g}",
-                     "--set", f"run.duration={DURATION:g}", "--set", f"domain.length={DOMAIN_LENGTH:g}",
-                     "--set", f"run.snapshot_interval={SNAPSHOT_EVERY:g}", "--set", "run.vtk_interval=0",
+                     "--set", f"run.duration={duration:g}", "--set", f"domain.length={length:g}",
+                     "--set", f"run.snapshot_interval={snapshot_every:g}", "--set", "run.vtk_interval=0",
                      "--set", f"run.bed_cache={BED_CACHE}"])
     return cmds
 
@@ -51,13 +52,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--results", type=Path, default=Path("docs/results/fluvial_s2.65_Ga50"))
     p.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     p.add_argument("--skip-runs", action="store_true", help="only analyse existing runs")
+    p.add_argument("--thetas", type=float, nargs="+", default=list(THETAS), help="Shields numbers of the sweep")
+    p.add_argument("--length", type=float, default=DOMAIN_LENGTH, help="domain length [d]")
+    p.add_argument("--duration", type=float, default=DURATION, help="simulated time per run [sqrt(d/g~)]")
+    p.add_argument("--snapshot-every", type=float, default=SNAPSHOT_EVERY, help="snapshot interval [sqrt(d/g~)]")
     args = p.parse_args(argv)
     # Simulation
-    cmds = [] if args.skip_runs else [c for c in run_commands(args.out, sys.executable)
+    runs = run_commands(args.out, sys.executable, args.thetas, args.length, args.duration, args.snapshot_every)
+    cmds = [] if args.skip_runs else [c for c in runs
                                       if not (Path(c[c.index("--out") + 1]) / "summary.json").exists()]
     analyze = [sys.executable, "-c", "import sys; from postprocess.cli import analyze_main; "
                "sys.exit(analyze_main(sys.argv[1:]))",
-               *[str(args.out / f"theta_{th:g}") for th in THETAS], "--out", str(args.results),
+               *[str(args.out / f"theta_{th:g}") for th in args.thetas], "--out", str(args.results),
                "--start", f"{TRANSIENT:g}", "--start-rule", "max"]
     # Run
     for c in cmds + [analyze]:
