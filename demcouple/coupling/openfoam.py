@@ -10,13 +10,17 @@ The only module that imports PyFoam. Design (docs/openfoam.md; ../shared/referen
   face viscosity is set exactly.
 - Mesh: one control volume per velocity node of demcouple's grid (the dual of its cells: faces 0, the cell
   centres c_1 … c_{n−1} and z_top), so OpenFOAM's unknowns are exactly the face velocities u_1 … u_n of
-  ``FluidProfile`` and, with the viscosities and lumped drag written accordingly, OpenFOAM solves the same
+  ``FluidProfile`` and, with the viscosities and drag written accordingly, OpenFOAM solves the same
   discrete equations as ``demcouple.fluid.mixing_length`` (the built-in solver).
 - Drag and sources are per-cell *fields* (no per-cell fvOptions entries, no cellZones): the implicit part
-  B u through the porosity model ``solidification`` (D(T) = T with T = ``dragCoeff``), the explicit part
-  (the measured f_k − B_k u_k^prev, and the top stress τ/Δz in the top control volume) through one
-  ``acousticDampingSource`` with a reference-velocity field ``dragURef`` (loaded by ``readFields``).
-  At convergence the source equals f_k exactly.
+  through the porosity model ``solidification`` (D(T) = T with T = ``dragCoeff``), the explicit part through
+  one ``acousticDampingSource`` with a reference-velocity field ``dragURef`` (loaded by ``readFields``).
+  The built-in drag is consistent (each cell gives each of its two nodes ½Δz B (ū − ū_prev)), the porosity
+  term is diagonal: so the diagonal gets the lumped W_j = Σ ½Δz B, the rest (a divergence of the "drag flux"
+  ¼Δz_k B_k (u_k+1 − u_k)) goes into the face viscosities (Γ_k − ¼Δz_k² B_k/ρf, which may be negative deep
+  in a stiff bed; ν_OF then is too), and the explicit source is the consistent Σ ½Δz (f − B ū_prev) plus the
+  top stress τ/Δz in the top control volume. OpenFOAM's matrix is then exactly the built-in one (moving bed:
+  1e-12 u*; the lumped B_j (u_j − u_prev,j) of the first version was 1e-3–3e-2 u* off, docs/openfoam.md).
 - Closure ``"smagorinsky"``: OpenFOAM's own LES Smagorinsky + van Driest delta (clear-water comparisons only;
   it has no (1 − φ) factor and its wall distance is taken from z = 0).
 
@@ -49,6 +53,7 @@ LOG_TAIL_LINES = 20
 NU_OF_FRACTION = 0.05       # [-] laminar nu of the frozen closure, as a fraction of nu (keeps k >= 0)
 SOURCE_FREQUENCY = 1e-6     # [sqrt(g~/d)] coefficient c of the explicit-source option (template's fvOptions)
 FACE_DIRECTION = "faceDir"   # surfaceScalarField +1: face viscosity from the owner cell (template 0.orig/)
+PICARD_STALL_BELOW = 1e-5  # [u*] a Picard change above this is never taken for a stall at a run's accuracy
 U_RELAXATION = {"duran": 0.9999, "smagorinsky": 0.999}
 U_RELAXATION_2D = 0.9        # x-z channel: advection and a real Uz (0.9999 ends in SIGFPE over a bump)
 
@@ -329,11 +334,23 @@ class OpenFOAMFluid:
         return times[-1]
 
     # -------------------------------------------------------------------------------- physics
-    def _lumped(self, f, B):
-        """Per node j = 1..n: W_j = Σ ½Δz B, F_j = Σ ½Δz f over the cells beside it (built-in's lumping)."""
+    def _lumped(self, f, B, u_prev=None):
+        """Per node j = 1..n: the diagonal W_j = Σ ½Δz B and the explicit force F_j of the cells beside it.
+
+        The built-in solver's drag on node j is consistent, not lumped: each cell k gives each of its two
+        nodes ½Δz_k [f_k + B_k (ū_k − ū_k^prev)], ū_k = (u_k + u_k+1)/2. Written as
+        W_j u_j + (d_j − d_j−1) with the "drag flux" d_k = ¼Δz_k B_k (u_k+1 − u_k), the difference to the
+        lumped form is a divergence, which ``_column_viscosity`` folds into the face viscosity of cell k
+        (Γ_k − ¼Δz_k² B_k/ρf). With ``u_prev`` the explicit part is the consistent Σ ½Δz (f − B ū^prev), i.e.
+        (W, F − C(u_prev)) with C(u)_j = Σ ¼Δz_k B_k (u_k + u_k+1) over the cells k beside node j, and OpenFOAM's
+        source is −(F − C(u_prev))/(ρf V). Without it: (W, F), the lumped form (closure "smagorinsky", whose
+        viscosity is OpenFOAM's own and cannot carry the face flux; source (W u_prev − F)/(ρf V)).
+        """
         h = np.diff(self.z_faces)
         W = 0.5 * h * B
         F = 0.5 * h * f
+        if u_prev is not None:
+            F = F - 0.25 * h * B * (u_prev[1:] + u_prev[:-1])
         W_n = W.copy()
         F_n = F.copy()
         W_n[:-1] += W[1:]
@@ -354,8 +371,9 @@ class OpenFOAMFluid:
         lc = 0.5 * (l_m[1:] + l_m[:-1])
         m = self.rho_f * one_minus_phi
         g = np.array([velocity_gradient(t, a, b) for t, a, b in zip(tau_c, m * lc * lc, m * self.nu)])
-        gamma = one_minus_phi * (self.nu + lc * lc * np.abs(g))     # Γ_k of demcouple cell k (kinematic)
         dz = np.diff(faces)
+        gamma = one_minus_phi * (self.nu + lc * lc * np.abs(g))     # Γ_k of demcouple cell k (kinematic)
+        gamma -= 0.25 * dz * dz * B / self.rho_f                    # the consistent drag's face flux (_lumped)
         dc = np.diff(self.cv_centres)                               # OpenFOAM centre distances, faces 1..n-1
         cell = np.empty(n)
         cell[:-1] = gamma[1:] * dc / dz[1:]                         # owner of OF face J is cell J - 1
@@ -367,10 +385,19 @@ class OpenFOAMFluid:
         """Cell values k = nut_OF (n,) and the wall value for the frozen closure, from the nodes u (n + 1,)."""
         cell, wall = self._column_viscosity(u, one_minus_phi, f, B, u_prev)
         low = min(cell.min(), wall)
-        if low < 1.5 * self.nu_of:                                  # keep k > 0 (kOmega bounds k)
-            self.nu_of = float(0.5 * low)
-            self._edit("constant/transportProperties", {"nu": self.nu_of})
+        self._keep_k_positive(low)
         return cell - self.nu_of, float(wall - self.nu_of)
+
+    def _keep_k_positive(self, low: float) -> None:
+        """Lower the laminar ν_OF below the smallest face viscosity ``low`` (kOmega bounds k = nut at kMin > 0).
+
+        ``low`` is negative where the consistent drag's face flux exceeds the viscous one (B Δz² > 4 ρf Γ,
+        deep in a stiff bed): ν_OF is then negative too, and OpenFOAM's matrix is still the built-in one
+        (diagonally dominant through the drag W on its diagonal).
+        """
+        if low < 1.5 * self.nu_of:
+            self.nu_of = float(0.5 * low if low > 0.0 else 1.5 * low - 1e-6 * self.nu)
+            self._edit("constant/transportProperties", {"nu": self.nu_of})
 
     def solve(self, phi, drag_force_density, drag_coefficient_density) -> FluidProfile:
         """Steady profile for per-cell φ [-], f_x [ρp g~] and B [ρp sqrt(g~/d)], each (n_cells,).
@@ -403,9 +430,13 @@ class OpenFOAMFluid:
         if self.closure == "duran" and self.predictor == "newton":
             u = self._predict(phi, f, B, u_prev, u)
             self._u_case_stale = True   # OpenFOAM starts from the prediction, not from its last U
-        W, F = self._lumped(f, B)
         V = self.cv_volumes
-        S = (W * u_prev[1:] - F) / (self.rho_f * V)
+        if self.closure == "duran":
+            W, F = self._lumped(f, B, u_prev)
+            S = -F / (self.rho_f * V)
+        else:   # OpenFOAM's own viscosity: no face flux for the consistent drag, so the lumped form
+            W, F = self._lumped(f, B)
+            S = (W * u_prev[1:] - F) / (self.rho_f * V)
         S[-1] += self.tau / (self.rho_f * V[-1])
         drag = W / (self.rho_f * V)
         change = last_change = np.inf
@@ -461,7 +492,8 @@ class OpenFOAMFluid:
                                  change=change)
             if change < self.picard_tolerance:
                 break
-            if picard >= 3 and change > 0.5 * last_change:   # stalled at the accuracy of one OpenFOAM run
+            # stalled at the accuracy of one OpenFOAM run (not merely a slow linear rate far from it)
+            if picard >= 3 and change > 0.5 * last_change and change < PICARD_STALL_BELOW:
                 logger.debug("OpenFOAM column: Picard stalled at %.2e u* after %d runs", change, picard)
                 break
             last_change = change
@@ -517,16 +549,14 @@ class OpenFOAMFluid:
             u_eq[i] = self._predict(phi[i], f[i], B[i], u_prev[i], start)
             cells[i], walls[i] = self._column_viscosity(u_eq[i], one_minus_phi[i], f[i], B[i], u_prev[i])
         low = min(cells.min(), walls.min())
-        if low < 1.5 * self.nu_of:
-            self.nu_of = float(0.5 * low)
-            self._edit("constant/transportProperties", {"nu": self.nu_of})
+        self._keep_k_positive(low)
         k_cells, k_walls = cells - self.nu_of, walls - self.nu_of
         W = np.empty((nx, n))
         F = np.empty((nx, n))
         for i in range(nx):
-            W[i], F[i] = self._lumped(f[i], B[i])
+            W[i], F[i] = self._lumped(f[i], B[i], u_prev[i])
         V = self.cv_volumes[None, :]
-        S = (W * u_prev[:, 1:] - F) / (self.rho_f * V)
+        S = -F / (self.rho_f * V)
         S[:, -1] += self.tau / (self.rho_f * V[0, -1])
         t_latest, tdir = self._latest()
         if self._u_case_stale:

@@ -2,6 +2,7 @@
 import os
 import shutil
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -78,6 +79,58 @@ def test_fixed_bed_matches_builtin_and_balances(faces, tmp_path):
     # u_prev of the last call is the previous profile: the residual is the B (u - u_prev) term
     assert np.abs(res).max() < 1e-4 * TAU
     assert tau_f[0] < 0.2 * TAU   # the bed takes most of the stress
+
+
+MOVING_BED = Path(__file__).resolve().parent / "data" / "moving_bed_inputs.npz"
+
+
+def _consistent_residual(faces, d, i, u, l_m):
+    """Node balances of the built-in discretisation (consistent drag, ½ of each cell's F to each node) / τ."""
+    h = np.diff(faces)
+    g = np.diff(u) / h
+    lc = 0.5 * (l_m[1:] + l_m[:-1])
+    t = d["rho_f"] * np.maximum(1.0 - d["phi"][i], 1e-3) * (d["nu"] + lc ** 2 * np.abs(g)) * g
+    up = d["u_prev"][i]
+    F = h * (d["f"][i] + d["B"][i] * 0.5 * ((u[1:] + u[:-1]) - (up[1:] + up[:-1])))
+    share = 0.5 * F
+    share[:-1] += 0.5 * F[1:]
+    return (np.append(t[1:] - t[:-1], d["tau"] - t[-1]) - share) / d["tau"]
+
+
+@pytest.mark.parametrize("predictor", ["newton", "picard"])
+def test_moving_bed_inputs_match_builtin(tmp_path, predictor):
+    """(φ, f, B, u_prev) of two calls of a real mobile-bed run (data/make_moving_bed_inputs.py), solved offline.
+
+    Here u differs from u_prev by 0.3–0.8 u*, so the form of the drag's B (u − u_prev) term matters. The
+    built-in solver gives each node half of each neighbouring cell's B (ū − ū_prev) (a consistent, tridiagonal
+    drag); OpenFOAM's porosity term is diagonal only. Before the fix OpenFOAM had the lumped B_j (u_j − u_prev,j)
+    and came out 2.4e-3 and 1.2e-2 u* from the built-in (converged Picard loop, ~12 runs per call). Now the
+    difference (a divergence of ¼Δz B (u_k+1 − u_k)) is in the face viscosities and the explicit part is the
+    consistent drag of u_prev: measured 1e-12 u* (newton predictor, 1 run) and 2e-7 u* (picard, OpenFOAM alone,
+    ~17 runs)."""
+    from demcouple.coupling.openfoam import OpenFOAMFluid
+    from demcouple.fluid.mixing_length import MixingLengthColumn
+
+    d = {k: (v.item() if v.ndim == 0 else v) for k, v in np.load(MOVING_BED).items()}
+    faces = d["faces"]
+    u_star = np.sqrt(d["tau"] / d["rho_f"])
+    column = MixingLengthColumn(faces, d["rho_f"], d["nu"], d["tau"], d["kappa"], d["R_c"], tolerance=1e-13,
+                                max_iterations=400)
+    of = OpenFOAMFluid.from_parameters(d["rho_f"], d["nu"], d["tau"], faces, tmp_path, kappa=d["kappa"],
+                                       R_c=d["R_c"], predictor=predictor, picard_max=40, picard_tolerance=1e-8)
+    calls = range(len(d["call"])) if predictor == "newton" else [0]
+    for i in calls:
+        args = d["phi"][i], d["f"][i], d["B"][i]
+        ref = column.solve(*args, u_prev=d["u_prev"][i], initial=d["u_prev"][i])
+        assert np.abs(ref.u - d["u"][i]).max() < 1e-6 * u_star          # the run's own solve (tolerance 1e-10)
+        assert np.abs(d["u"][i] - d["u_prev"][i]).max() > 0.1 * u_star   # a moving bed: u_prev is far from u
+        of.load_state_dict({"u": d["u_prev"][i]})
+        prof = of.solve(*args)
+        err = np.abs(prof.u - ref.u).max() / u_star
+        assert err < (1e-9 if predictor == "newton" else 1e-5), f"call {d['call'][i]}: {err:.2e} u*"
+        if predictor == "newton":
+            assert of.last_picard == 1                 # OpenFOAM confirms the prediction in one run
+        assert np.abs(_consistent_residual(faces, d, i, prof.u, prof.l_m)).max() < 1e-7   # 1e-12, 1e-8
 
 
 def test_smagorinsky_clear_water_log_law(faces, tmp_path):

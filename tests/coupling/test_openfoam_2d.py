@@ -36,9 +36,9 @@ def test_uniform_bed_reproduces_the_1d_column(tmp_path):
         ub = bi.solve(phi[0], B[0] * 0.5 * (ub[1:] + ub[:-1]), B[0]).u
     assert np.ptp(prof.u, axis=0).max() < 1e-8 * U_STAR         # no x variation (measured 3e-11)
     assert np.abs(prof.w).max() < 1e-8 * U_STAR
-    # measured 1.4e-4 u* after 6 calls with the 2D U relaxation 0.9 (7.9e-7 u* with 0.9999, which diverges
-    # over a bump): each run stops on the residual before the relaxation lag is gone
-    assert np.abs(prof.u - ub[None, :]).max() < 1e-3 * U_STAR
+    # measured 8e-14 u* (1 SIMPLE iteration in the last call); 1.4e-4 u* before the consistent drag (the
+    # lumped B_j (u_j - u_prev,j) of the first version, not the U relaxation 0.9 as first thought)
+    assert np.abs(prof.u - ub[None, :]).max() < 1e-9 * U_STAR
 
 
 def test_bump_accelerates_the_flow_over_the_crest(tmp_path):
