@@ -49,10 +49,57 @@ class Bed:
 def bed_key(scene) -> dict:
     """Everything the settled bed depends on (and nothing else)."""
     d, p, n = scene.domain, scene.physics, scene.numerics
-    return {"format": BED_FORMAT, "dims": d.dims, "length": d.length, "width": d.width,
-            "n_particles": d.n_particles_resolved, "polydispersity": p.polydispersity, "seed": scene.run.seed,
-            "stiffness": scene.stiffness, "restitution": p.restitution, "friction": p.friction,
-            "tangential_stiffness_ratio": n.tangential_stiffness_ratio}
+    key = {"format": BED_FORMAT, "dims": d.dims, "length": d.length, "width": d.width,
+           "n_particles": d.n_particles_resolved, "polydispersity": p.polydispersity, "seed": scene.run.seed,
+           "stiffness": scene.stiffness, "restitution": p.restitution, "friction": p.friction,
+           "tangential_stiffness_ratio": n.tangential_stiffness_ratio}
+    shape = bump_shape(scene)
+    if shape is not None:  # flat beds keep their key (and cache files) unchanged
+        key["bump_height"], key["bump_width"] = shape
+    return key
+
+
+def bump_shape(scene) -> tuple[float, float] | None:
+    """(height, width) [d] of the scene's initial bump (``fluid.openfoam.bed_profile = "bump"``), else None."""
+    opts = getattr(scene.fluid, "openfoam", None)
+    if opts is None or getattr(opts, "bed_profile", "") != "bump" or opts.bump_height <= 0.0:
+        return None
+    return float(opts.bump_height), float(opts.bump_width)
+
+
+def bump_profile(x, length: float, height: float, width: float):
+    """Initial bump h(x) = H cos²(π (x − L/2)/W) for |x − L/2| < W/2, else 0 [d] (smooth, max slope πH/W)."""
+    xi = (np.asarray(x, dtype=np.float64) - 0.5 * length) / width
+    return np.where(np.abs(xi) < 0.5, height * np.cos(math.pi * xi) ** 2, 0.0)
+
+
+def bump_grains(rng, length: float, width: float, dims: str, polydispersity: float, z_top: np.ndarray,
+                sites_x: np.ndarray, height: float, bump_width: float):
+    """Extra mobile grains stacked above the poured lattice so that the settled bed carries ``bump_profile``.
+
+    Per lattice site (x spacing L/n_sites) the count is h(x) times the site's share of the bed
+    (L/n_sites, times the width in 3D) times the settled number density (quasi-2D: area fraction 0.81 of
+    circles of mean area π⟨d²⟩/4; 3D: φ = 0.6 of spheres of mean volume π⟨d³⟩/6; tests/dem settled-bed values).
+    z_top: (n_sites,) highest poured grain at each site [d].
+    """
+    p = polydispersity
+    if dims == "quasi2d":
+        density = 0.81 / (0.25 * math.pi * (1.0 + p * p / 3.0))
+        share = length / sites_x.size
+    else:
+        density = 0.6 / (math.pi / 6.0 * (1.0 + p * p))
+        share = length / sites_x.size * width
+    counts = np.rint(bump_profile(sites_x, length, height, bump_width) * share * density).astype(int)
+    spacing = 1.0 + p + 0.15
+    x, y, z = [], [], []
+    for xs, zt, c in zip(sites_x, z_top, counts):
+        for level in range(c):
+            x.append(xs + rng.uniform(-0.05, 0.05))
+            y.append(0.0 if dims == "quasi2d" else rng.uniform(0.0, width))
+            z.append(zt + (level + 1) * spacing)
+    n = len(x)
+    d = draw_diameters(rng, n, p)
+    return np.column_stack([np.asarray(x) % length, y, z]).reshape(n, 3), 0.5 * d
 
 
 def draw_diameters(rng: np.random.Generator, n: int, polydispersity: float) -> np.ndarray:
@@ -104,6 +151,18 @@ def settle(scene, rng: np.random.Generator, progress=None) -> Bed:
                          f"({glued_r.shape[0]} grains); increase domain.bed_layers or domain.n_particles")
     mob_pos, mob_r = poured_grains(rng, n_mobile, dm.length, dm.width, dm.dims, ph.polydispersity,
                                    z0=float(np.max(glued_pos[:, 2] + glued_r)) + 0.7)
+    shape = bump_shape(scene)
+    if shape is not None:
+        # lattice sites 1.35 d apart (as poured_grains), stacked above the whole poured lattice
+        n_sites = max(1, int(math.floor(dm.length / (1.0 + ph.polydispersity + 0.15))))
+        sites_x = (np.arange(n_sites) + 0.5) * (dm.length / n_sites)
+        z_top = np.full(n_sites, float(np.max(mob_pos[:, 2])))
+        extra_pos, extra_r = bump_grains(rng, dm.length, dm.width, dm.dims, ph.polydispersity, z_top, sites_x,
+                                         *shape)
+        log.info("bed: %d extra grains form the initial bump (height %.3g d, width %.3g d)", extra_r.size,
+                 *shape)
+        mob_pos, mob_r = np.vstack([mob_pos, extra_pos]), np.concatenate([mob_r, extra_r])
+        n_mobile += extra_r.size
     height = max(dm.height, float(np.max(mob_pos[:, 2])) + 2.0)
     state = ParticleState.from_arrays(np.vstack([glued_pos, mob_pos]), np.concatenate([glued_r, mob_r]),
                                       np.concatenate([np.ones(glued_r.shape[0]), np.zeros(n_mobile)]),

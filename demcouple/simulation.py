@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from demcouple import __version__
-from demcouple.coupling.averaging import deposit_to_cells, interpolate_velocity
+from demcouple.coupling.averaging import (deposit_to_cells, deposit_to_columns, interpolate_velocity,
+                                          interpolate_velocity_xz)
 from demcouple.coupling.backends import FluidProfile, make_fluid_backend
 from demcouple.coupling.fluid_forces import apply_drag
 from demcouple.diagnostics import symmetric_power_sums
@@ -39,6 +40,21 @@ def provisional_bed_surface(z_faces: np.ndarray, phi: np.ndarray) -> float:
         return 0.0
     dense = np.nonzero(phi >= BED_SURFACE_FRACTION * phi.max())[0]
     return float(z_faces[dense[-1] + 1])
+
+
+def channel_mean_profile(channel, drag_force_density, tau: float) -> FluidProfile:
+    """The x-average of an x–z ``ChannelProfile`` as a ``FluidProfile`` (for z_bed, run.h5 and VTK).
+
+    u, l_m and φ are column means; τ_f(z) = τ − ∫_z^top f dz from the x-averaged steady momentum balance
+    (drag_force_density (nx, n_cells) [ρp g~]; the dispersive stress of the mean flow is left out).
+    """
+    faces = channel.z
+    drag = np.asarray(drag_force_density).mean(axis=0) * np.diff(faces)
+    above = np.concatenate([np.cumsum(drag[::-1])[::-1][1:], [0.0]])  # drag above each cell's top
+    tau_f = tau - above - 0.5 * drag
+    return FluidProfile(z=faces.copy(), u=channel.u.mean(axis=0), l_m=channel.l_m.mean(axis=0), tau_f=tau_f,
+                        phi=channel.phi.mean(axis=0), iterations=int(channel.iterations),
+                        residual=float(channel.change))
 
 
 def phi_histogram(z, radius, area, dz=0.25, top=None):
@@ -79,13 +95,17 @@ class Simulation:
         self.dissipation_sums = [0.0, 0.0, 0]  # sum D^c Delta, sum D^d Delta, steps since the last sample
         self.beta = np.zeros(n)
         self.u_at_grain = np.zeros(n)
-        self.fluid_profile: FluidProfile | None = None
+        self.fluid_profile: FluidProfile | None = None  # the column (x-averaged for an x-z channel)
+        # x-z channel (fluid.openfoam.dims = 2): nx columns; the flow the grains feel is fluid_velocity_xz
+        self.n_columns = int(getattr(self.fluid, "nx", 1)) if self.fluid is not None else 1
+        self.channel_profile = None  # last ChannelProfile of an x-z channel (outputs)
+        self.fluid_velocity_xz: np.ndarray | None = None  # (nx, n_cells + 1) [sqrt(g~ d)]
         if self.fluid is not None:
             self.z_faces = np.ascontiguousarray(self.fluid.z_faces, dtype=np.float64)
             n_cells = self.z_faces.shape[0] - 1
-            self.phi_sum = np.zeros(n_cells)
-            self.f_sum = np.zeros(n_cells)
-            self.b_sum = np.zeros(n_cells)
+            self.phi_sum = np.zeros((self.n_columns, n_cells))
+            self.f_sum = np.zeros((self.n_columns, n_cells))
+            self.b_sum = np.zeros((self.n_columns, n_cells))
             self.last_drag_force_density = np.zeros(n_cells)
         else:
             self.z_faces = None
@@ -131,8 +151,12 @@ class Simulation:
     # ------------------------------------------------------------------ fluid coupling
     def _deposit(self) -> None:
         s = self.state
-        deposit_to_cells(s.position[:, 2], s.radius, self.fluid_force[:, 0], self.beta, self.z_faces, self.area,
-                         self.phi_sum, self.f_sum, self.b_sum)
+        if self.n_columns == 1:
+            deposit_to_cells(s.position[:, 2], s.radius, self.fluid_force[:, 0], self.beta, self.z_faces,
+                             self.area, self.phi_sum[0], self.f_sum[0], self.b_sum[0])
+        else:
+            deposit_to_columns(s.position[:, 0], s.position[:, 2], s.radius, self.fluid_force[:, 0], self.beta,
+                               self.z_faces, s.box.length, self.area, self.phi_sum, self.f_sum, self.b_sum)
         self.n_accumulated += 1
 
     def solve_fluid(self) -> None:
@@ -150,9 +174,14 @@ class Simulation:
         k = 1.0 / self.n_accumulated
         phi, f, b = self.phi_sum * k, self.f_sum * k, self.b_sum * k
         t1 = _time.perf_counter()
-        self.fluid_profile = self.fluid.solve(phi, f, b)
+        if self.n_columns == 1:
+            self.fluid_profile = self.fluid.solve(phi[0], f[0], b[0])
+        else:
+            self.channel_profile = self.fluid.solve_2d(phi, f, b)
+            self.fluid_velocity_xz = np.ascontiguousarray(self.channel_profile.u)
+            self.fluid_profile = channel_mean_profile(self.channel_profile, f, self.scene.physics.tau)
         self.fluid_seconds += _time.perf_counter() - t1
-        self.last_drag_force_density = f
+        self.last_drag_force_density = f.mean(axis=0)
         self.phi_sum[:] = 0.0
         self.f_sum[:] = 0.0
         self.b_sum[:] = 0.0
@@ -164,7 +193,11 @@ class Simulation:
 
     def _apply_fluid_forces(self) -> None:
         s, ph = self.state, self.scene.physics
-        interpolate_velocity(s.position[:, 2], self.z_faces, self.fluid_profile.u, self.u_at_grain)
+        if self.n_columns == 1:
+            interpolate_velocity(s.position[:, 2], self.z_faces, self.fluid_profile.u, self.u_at_grain)
+        else:  # x-z channel: u(x, z); the vertical velocity w is left out of the drag (|w| << u, docs)
+            interpolate_velocity_xz(s.position[:, 0], s.position[:, 2], self.z_faces, self.fluid_velocity_xz,
+                                    s.box.length, self.u_at_grain)
         apply_drag(s.velocity, s.radius, s.inv_mass, s.fixed, self.u_at_grain, ph.rho_f, ph.nu, ph.drag_c_inf,
                    ph.drag_re_c, self.dt, self.fluid_force, self.beta)
         self._deposit()
@@ -296,6 +329,7 @@ class Simulation:
             loop:
                 at a coupling boundary (step % coupling_interval == 0):
                     average phi, f_x, B over the interval -> fluid backend -> new u(z)  (not at step 0)
+                    (x-z channel: per column, -> solve_2d -> u(x, z); u(z) = its x-average for outputs)
                     check the state (NaN, overlaps); checkpoint if due (wall clock) or stopping
                     stop if t >= duration, wall time, target error reached, or a signal arrived
                 DEM step:

@@ -11,8 +11,12 @@ coefficient [ρp d³ sqrt(g~/d)] (the drag is β_i (u − v_i)). The part of a s
 the first cell and the part above the top in the last one, so that Σ_k A Δz_k f_k = Σ_i F_i exactly (momentum
 conservation) and Σ_k A Δz_k φ_k = Σ_i V_i for any placement.
 
-Layers: law ``sphere_slab_volume``; kernels ``deposit_to_cells`` (a serial scatter: many grains write the same
-cell, so no prange here) and ``interpolate_velocity``.
+x–z channel (``fluid.openfoam.dims = 2``, nx columns of width L/nx): the same with the horizontal area of a
+column, A/nx, and each grain in the column of its centre.
+
+Layers: laws ``sphere_slab_volume``, ``deposit_sphere``, ``column_index``; kernels ``deposit_to_cells``,
+``deposit_to_columns`` (serial scatters: many grains write the same cell, so no prange here),
+``interpolate_velocity`` and ``interpolate_velocity_xz``.
 """
 from __future__ import annotations
 
@@ -61,6 +65,34 @@ def find_cell(faces, z):
 
 
 @jit
+def deposit_sphere(zc, r, fx, fb, faces, inv_area, phi_out, f_out, b_out):
+    """Add one sphere's slice shares to the column phi_out, f_out, b_out (n_cells,) (module docstring).
+
+    zc, r [d]: centre height and radius; fx, fb: the grain's force and drag coefficient per unit sphere
+    volume; inv_area [1/d²]: 1/(horizontal area of the column). The part below faces[0] goes to cell 0, the
+    part above faces[-1] to the last cell. Cost O(log n_cells + cells spanned).
+    """
+    n_cells = faces.shape[0] - 1
+    k = find_cell(faces, zc - r)
+    w_lo = sphere_cap_primitive(-r, r)  # W at the lower edge of the current slice
+    while True:
+        if k == n_cells - 1:
+            x_hi = r  # the rest of the sphere (above the top, too) goes to the last cell
+        else:
+            x_hi = min(max(faces[k + 1] - zc, -r), r)
+        w_hi = sphere_cap_primitive(x_hi, r)
+        v = w_hi - w_lo
+        w_lo = w_hi
+        inv = inv_area / (faces[k + 1] - faces[k])
+        phi_out[k] += v * inv
+        f_out[k] += fx * v * inv
+        b_out[k] += fb * v * inv
+        if x_hi >= r:
+            break
+        k += 1
+
+
+@jit
 def deposit_to_cells(z, radius, weight_x, weight_b, faces, area, phi_out, f_out, b_out):
     """Add one DEM step's sphere-slice shares to phi_out, f_out, b_out (n_cells,) (module docstring).
 
@@ -70,30 +102,39 @@ def deposit_to_cells(z, radius, weight_x, weight_b, faces, area, phi_out, f_out,
     B [ρp sqrt(g~/d)]. Parts below faces[0] go to cell 0, parts above faces[-1] to the last cell.
     Cost O(log n_cells + cells spanned) per grain. Returns 0.
     """
-    n_cells = faces.shape[0] - 1
+    inv_area = 1.0 / area
     for i in range(z.shape[0]):
-        zc = z[i]
         r = radius[i]
         v_sphere = (4.0 / 3.0) * math.pi * r * r * r
-        fx = weight_x[i] / v_sphere
-        fb = weight_b[i] / v_sphere
-        k = find_cell(faces, zc - r)
-        w_lo = sphere_cap_primitive(-r, r)  # W at the lower edge of the current slice
-        while True:
-            if k == n_cells - 1:
-                x_hi = r  # the rest of the sphere (above the top, too) goes to the last cell
-            else:
-                x_hi = min(max(faces[k + 1] - zc, -r), r)
-            w_hi = sphere_cap_primitive(x_hi, r)
-            v = w_hi - w_lo
-            w_lo = w_hi
-            inv = 1.0 / (area * (faces[k + 1] - faces[k]))
-            phi_out[k] += v * inv
-            f_out[k] += fx * v * inv
-            b_out[k] += fb * v * inv
-            if x_hi >= r:
-                break
-            k += 1
+        deposit_sphere(z[i], r, weight_x[i] / v_sphere, weight_b[i] / v_sphere, faces, inv_area,
+                       phi_out, f_out, b_out)
+    return 0
+
+
+@jit
+def column_index(x, length, n_columns):
+    """Streamwise column of a grain centre x [d] in a periodic channel of ``length`` [d]: floor(x n / L) mod n."""
+    c = int(math.floor(x * n_columns / length)) % n_columns
+    return c + n_columns if c < 0 else c
+
+
+@jit
+def deposit_to_columns(x, z, radius, weight_x, weight_b, faces, length, area, phi_out, f_out, b_out):
+    """x–z version of ``deposit_to_cells`` for a channel of nx columns: phi_out, f_out, b_out (nx, n_cells).
+
+    A grain goes whole to the column of its centre (``column_index``; columns are ≥ several d wide, so the
+    x-split of a sphere is a small effect, unlike the z-split across thin cells) and is sliced exactly in z.
+    Cell volume = (L/nx) · (area/L) · Δz_k, i.e. column area area/nx [d²]. With nx = 1 this is
+    ``deposit_to_cells``. Returns 0.
+    """
+    n_columns = phi_out.shape[0]
+    inv_area = n_columns / area
+    for i in range(z.shape[0]):
+        c = column_index(x[i], length, n_columns)
+        r = radius[i]
+        v_sphere = (4.0 / 3.0) * math.pi * r * r * r
+        deposit_sphere(z[i], r, weight_x[i] / v_sphere, weight_b[i] / v_sphere, faces, inv_area,
+                       phi_out[c], f_out[c], b_out[c])
     return 0
 
 
@@ -110,4 +151,31 @@ def interpolate_velocity(z, faces, u, out):
         k = find_cell(faces, zi)
         t = (zi - faces[k]) / (faces[k + 1] - faces[k])
         out[i] = u[k] + t * (u[k + 1] - u[k])
+    return 0
+
+
+@jit
+def interpolate_velocity_xz(x, z, faces, u, length, out):
+    """Fluid velocity at the grain centres of an x–z channel: u (nx, n_cells + 1) on column centres
+    x_c = (c + ½) L/nx and faces; bilinear, periodic in x, heights clamped to [faces[0], faces[-1]].
+
+    x, z (n,) [d]; length L [d]; writes out (n,) [sqrt(g~ d)]. With nx = 1 this is ``interpolate_velocity``.
+    Returns 0.
+    """
+    n_columns = u.shape[0]
+    top = faces[faces.shape[0] - 1]
+    for i in range(z.shape[0]):
+        zi = min(max(z[i], faces[0]), top)
+        k = find_cell(faces, zi)
+        t = (zi - faces[k]) / (faces[k + 1] - faces[k])
+        s = x[i] * n_columns / length - 0.5  # position in column-centre units
+        c0f = math.floor(s)
+        w = s - c0f
+        c0 = int(c0f) % n_columns
+        if c0 < 0:
+            c0 += n_columns
+        c1 = (c0 + 1) % n_columns
+        u0 = u[c0, k] + t * (u[c0, k + 1] - u[c0, k])
+        u1 = u[c1, k] + t * (u[c1, k + 1] - u[c1, k])
+        out[i] = u0 + w * (u1 - u0)
     return 0

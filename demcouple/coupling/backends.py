@@ -48,7 +48,8 @@ class FluidBackend(Protocol):
 def _scene_grid(scene) -> np.ndarray:
     """Face heights of the scene's fluid grid [d].
 
-    The fine uniform layer reaches ``domain.bed_height_estimate + fluid.grid_fine_height``; the column ends at
+    The fine uniform layer reaches ``domain.bed_height_estimate + fluid.grid_fine_height`` (plus the bump
+    height of a ``bed_profile = "bump"`` scene); the column ends at
     ``fluid.grid_top`` (or ``domain.height`` when grid_top is None or not positive).
     """
     from demcouple.fluid.grid import make_grid
@@ -59,6 +60,9 @@ def _scene_grid(scene) -> np.ndarray:
     if z_top is None or z_top <= 0:
         z_top = domain.height
     bed = getattr(domain, "bed_height_estimate", 0.0) or 0.0
+    opts = getattr(fluid, "openfoam", None)
+    if opts is not None and getattr(opts, "bed_profile", "") == "bump":
+        bed += float(opts.bump_height)  # keep the crest inside the fine layer
     z_fine_top = min(float(z_top), float(bed) + float(fluid.grid_fine_height))
     return make_grid(float(z_top), dz_fine=float(fluid.grid_dz), z_fine_top=z_fine_top,
                      stretch=float(fluid.grid_stretch))

@@ -70,6 +70,8 @@ def save_checkpoint(sim, path=None) -> Path:
         meta["profile_residual"] = float(p.residual)
         for key, value in sim.fluid.state_dict().items():
             arrays["fluid_state_" + key] = np.asarray(value)
+        if sim.fluid_velocity_xz is not None:  # x-z channel: the u(x, z) the grains feel
+            arrays["fluid_velocity_xz"] = sim.fluid_velocity_xz
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
     with open(tmp, "wb") as fh:
         np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
@@ -195,5 +197,7 @@ def _restore(sim, meta: dict, arrays: dict) -> None:
                                          iterations=int(meta["profile_iterations"]),
                                          residual=float(meta["profile_residual"]))
         sim.last_drag_force_density = arrays["last_drag_force_density"]
+        if "fluid_velocity_xz" in arrays:
+            sim.fluid_velocity_xz = np.ascontiguousarray(arrays["fluid_velocity_xz"])
         sim.fluid.load_state_dict({k[len("fluid_state_"):]: v for k, v in arrays.items()
                                    if k.startswith("fluid_state_")})

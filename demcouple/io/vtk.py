@@ -71,9 +71,10 @@ def _save(mesh: Any, path: Path, byte_format: str) -> None:
     if byte_format not in BYTE_FORMATS:
         raise ValueError(f"byte_format must be one of {BYTE_FORMATS}, got {byte_format!r}")
     path = Path(path)
-    cls = {".vtu": pv.XMLUnstructuredGridWriter, ".vtp": pv.XMLPolyDataWriter}.get(path.suffix)
+    cls = {".vtu": pv.XMLUnstructuredGridWriter, ".vtp": pv.XMLPolyDataWriter,
+           ".vtr": pv.XMLRectilinearGridWriter}.get(path.suffix)
     if cls is None:
-        raise ValueError(f"{path}: extension must be .vtu or .vtp")
+        raise ValueError(f"{path}: extension must be .vtu, .vtp or .vtr")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent or ".")
     os.close(fd)
     try:
@@ -203,6 +204,37 @@ def write_profile(
     _save(mesh, Path(path), byte_format)
 
 
+def write_channel(
+    path: str | os.PathLike,
+    x_edges: np.ndarray,
+    z: np.ndarray,
+    cell_data: dict[str, np.ndarray],
+    byte_format: str = "appended",
+) -> None:
+    """Write an x–z fluid channel as a ``.vtr`` rectilinear grid of nx × n cells in the plane y = 0.
+
+    Parameters
+    ----------
+    path : path ending in ``.vtr``
+    x_edges : (nx + 1,) float [d], column edges
+    z : (n + 1,) float [d], face heights
+    cell_data : name -> (nx, n) arrays per column and cell, e.g. ``u``, ``w`` [sqrt(g~ d)], ``phi`` [-]
+    byte_format : as in ``write_particles``
+    """
+    import pyvista as pv
+
+    x_edges = _as_array(x_edges, np.shape(x_edges), np.float64, "x_edges")
+    z = _as_array(z, np.shape(z), np.float64, "z")
+    nx, n = x_edges.size - 1, z.size - 1
+    if nx < 1 or n < 1:
+        raise ValueError(f"x_edges, z: need at least 2 values each, got {x_edges.size}, {z.size}")
+    mesh = pv.RectilinearGrid(x_edges, np.zeros(1), z)
+    for name, values in cell_data.items():
+        a = _as_array(values, (nx, n), np.float64, name)
+        mesh.cell_data[name] = np.ascontiguousarray(a.T).ravel()  # VTK order: x fastest, then z
+    _save(mesh, Path(path), byte_format)
+
+
 def read_profile(path: str | os.PathLike) -> dict[str, Any]:
     """Read a ``write_profile`` file: ``{"z", "x", "point_data": {...}, "cell_data": {...}}``."""
     import pyvista as pv
@@ -308,7 +340,8 @@ def interval_for_budget(n_particles: int, t_end: float, budget_bytes: float = 20
 
 
 class VTKWriter:
-    """Writer plug-in: ``vtk/grains_NNNNNN.vtu`` + ``vtk/grains.pvd`` and ``vtk/fluid_NNNNNN.vtp`` + ``fluid.pvd``.
+    """Writer plug-in: ``vtk/grains_NNNNNN.vtu`` + ``vtk/grains.pvd`` and ``vtk/fluid_NNNNNN.vtp`` + ``fluid.pvd``
+    (and ``fluid_xz_NNNNNN.vtr`` + ``fluid_xz.pvd`` when ``sim.channel_profile`` is an x–z channel).
 
     Follows the writer protocol (``is_due``, ``write``, ``close``) and never modifies the simulation: it
     reads ``sim.time``, ``sim.step``, ``sim.state.{position, velocity, omega, radius, fixed}``,
@@ -340,12 +373,17 @@ class VTKWriter:
         resume = resume_time is not None
         self.grains = PVDCollection(self.dir / "grains.pvd", append=resume)
         self.fluid = PVDCollection(self.dir / "fluid.pvd", append=resume)
+        self.channel: PVDCollection | None = None  # fluid_xz.pvd, opened at the first x-z channel frame
+        if resume and (self.dir / "fluid_xz.pvd").exists():
+            self.channel = PVDCollection(self.dir / "fluid_xz.pvd", append=True)
         self._next_k = 0  # index of the next multiple of interval that is due
         if resume:
             # frames at or after the resume time come from the killed run: drop them, they are rewritten
             cut = float(resume_time) - 1e-9 * self.interval
             self.grains.truncate_after(cut)
             self.fluid.truncate_after(cut)
+            if self.channel is not None:
+                self.channel.truncate_after(cut)
             self._next_k = int(np.ceil(float(resume_time) / self.interval - 1e-9))
         self.count = len(self.grains.entries)
 
@@ -372,6 +410,18 @@ class VTKWriter:
                           {"phi": prof.phi, "tau_f": prof.tau_f}, x=self.profile_x,
                           byte_format=self.byte_format)
             self.fluid.add(t, fname)
+        channel = getattr(sim, "channel_profile", None)
+        if channel is not None:  # x-z channel (fluid.openfoam.dims = 2): u, w, phi per column and cell
+            if self.channel is None:
+                self.channel = PVDCollection(self.dir / "fluid_xz.pvd")
+            cname = f"fluid_xz_{self.count:06d}.vtr"
+            nx = channel.u.shape[0]
+            width = float(sim.state.box.length) / nx
+            write_channel(self.dir / cname, np.arange(nx + 1) * width, channel.z,
+                          {"u": 0.5 * (channel.u[:, 1:] + channel.u[:, :-1]),
+                           "w": 0.5 * (channel.w[:, 1:] + channel.w[:, :-1]), "phi": channel.phi},
+                          byte_format=self.byte_format)
+            self.channel.add(t, cname)
         self.grains.add(t, name)  # last: the grain index only names complete frames
         self.count += 1
         self._next_k = self._k_after(t)
