@@ -182,17 +182,19 @@ COUPLED_SCENE = {
     "domain": {"dims": "quasi2d", "length": 20.0, "bed_layers": 5.0, "height": 30.0},
     "run": {"duration": 60.0, "snapshot_interval": 0.0, "vtk_interval": 0.0, "fluid_output_interval": 0.0,
             "checkpoint_interval": 0.0, "timeseries_interval": 0.1},
-    # a coarser column than the default (dz = 0.1, 8 d fine layer, 1.1 stretch: 112 cells) and a long
-    # coupling interval (500 steps = 0.56 time units), the same for both backends: ~30 OpenFOAM calls
+    # a coarser column than the default (dz = 0.1, fine layer to 8 d above the bed estimate, 1.1 stretch:
+    # 169 cells) and a long coupling interval (500 steps = 0.56 time units), the same for both backends.
+    # n_cells = the scene grid's own count, so OpenFOAM gets exactly the built-in grid (the first version had
+    # 112: a resampled, coarser grid, i.e. a different discretisation; asserted in the test)
     "fluid": {"coupling_interval": 500, "grid_dz": 0.1, "grid_fine_height": 8.0, "grid_stretch": 1.1,
-              "openfoam": {"n_cells": 112}},
+              "openfoam": {"n_cells": 169}},
 }
 
 
 STEADY_FROM = 25.0  # [sqrt(d/g~)] after the spin-up of this 5-layer slab (Q* flat from ~20, measured)
 
 
-def _coupled(backend, run_dir, bed_cache):
+def _coupled(backend, run_dir, bed_cache, duration=None):
     import copy
     import time
 
@@ -203,6 +205,8 @@ def _coupled(backend, run_dir, bed_cache):
     d = copy.deepcopy(COUPLED_SCENE)
     d["fluid"]["backend"] = backend
     d["run"]["bed_cache"] = str(bed_cache)
+    if duration is not None:
+        d["run"]["duration"] = float(duration)
     scene = scene_from_dict(d)
     bed, _, _ = prepare_bed(scene)
     sim = Simulation(scene, make_state(scene, bed), run_dir)
@@ -222,31 +226,26 @@ def _coupled(backend, run_dir, bed_cache):
     return sim, summary, np.array(calls)
 
 
-def test_coupled_fluvial_run_gives_the_same_Q_star(tmp_path):
-    """Same settled bed, seed, grid and coupling interval: Q* of the two backends within 3 combined sigma.
+def test_coupled_fluvial_run_follows_the_builtin_trajectory(tmp_path):
+    """Same settled bed, seed, grid and coupling interval: the coupled run with OpenFOAM is the built-in run.
 
-    The trajectories separate after ~0.5 time units (the solves differ by ~1e-4 u*, and the grains are chaotic),
-    so the two runs are independent realisations: their means are compared over the same steady window
-    (t >= STEADY_FROM; the transient of a 16-unit run made the earlier version of this test a coin toss, a 4 sigma
-    "difference" between two transients at one round-off change), with block-averaging errors:
-    |Q*_of - Q*_builtin| < 3 sqrt(err_of^2 + err_builtin^2). Also printed: how long the two Q*(t) series stay
-    identical and the OpenFOAM cost per coupling call (run pytest -s to see it)."""
-    from demcouple.statistics import block_average
-
-    sb, b, _ = _coupled("builtin", tmp_path / "builtin", tmp_path / "beds")
-    so, o, calls = _coupled("openfoam", tmp_path / "openfoam", tmp_path / "beds")
+    The two backends solve the same discrete column (1e-12 u* apart per call), so Q*(t) of the two runs is
+    identical until the grains' chaos has amplified that round-off: measured |dQ*| <= 3e-9 up to t = 1.5
+    (2.7 coupling intervals) and 1.4e-4 (0.1 %) up to t = 3. Before the consistent drag (1e-3-3e-2 u* per call)
+    they were 3.9e-3 apart by t = 1.5 and 1.1e-2 (9 %) by t = 3, at 1.7 s and ~8 OpenFOAM runs per call.
+    A Q* comparison of the steady states (t >= 25 of a 60-unit run) is a comparison of two independent
+    realisations: their spread is 8 % of Q* per run for either backend (benchmarks/openfoam_q_ensemble.py,
+    docs/openfoam.md), larger than the block-averaging error of one run suggests; so it is not asserted here."""
+    sb, _, _ = _coupled("builtin", tmp_path / "builtin", tmp_path / "beds", duration=3.0)
+    so, _, calls = _coupled("openfoam", tmp_path / "openfoam", tmp_path / "beds", duration=3.0)
+    assert np.array_equal(sb.fluid.z_faces, so.fluid.z_faces)   # the same discrete column
     qb, qo = np.asarray(sb.series["Q_star"]), np.asarray(so.series["Q_star"])
     t = np.asarray(sb.series["t"])
-    n = min(qb.size, qo.size)
-    dq = np.abs(qb[:n] - qo[:n])
-    t_same = float(t[np.argmax(dq > 1e-6)]) if np.any(dq > 1e-6) else float(t[n - 1])
-    t_close = float(t[np.argmax(dq > 0.01 * b["Q_star"])]) if np.any(dq > 0.01 * b["Q_star"]) else float(t[n - 1])
-    window = t[:n] >= STEADY_FROM
-    mb, mo = block_average(qb[:n][window]), block_average(qo[:n][window])
-    sigma = float(np.hypot(mb.std_error, mo.std_error))
-    print(f"\nQ* (t >= {STEADY_FROM}) builtin {mb.mean:.4f} +- {mb.std_error:.4f}, openfoam {mo.mean:.4f} +- "
-          f"{mo.std_error:.4f}; |dQ*| < 1e-6 until t = {t_same:.2f}, < 1 % Q* until t = {t_close:.2f}; OpenFOAM per call: "
-          f"median {np.median(calls):.3f} s, mean {calls.mean():.3f} s over {calls.size} calls, {so.fluid.runs} runs")
-    assert mb.mean > 0.05 and mo.mean > 0.05           # transport happens in both
-    assert abs(mo.mean - mb.mean) < 3.0 * sigma
-    assert t_close >= 0.5   # the first coupling interval (0.56) nearly coincides (solves differ by ~1e-4 u*)
+    assert qb.size == qo.size and np.array_equal(t, np.asarray(so.series["t"]))
+    dq = np.abs(qb - qo)
+    print(f"\n|dQ*| max {dq[t <= 1.5].max():.1e} (t <= 1.5), {dq[t <= 3.0].max():.1e} (t <= 3); Q* ~ {qb.mean():.3f}; "
+          f"OpenFOAM per call: median {np.median(calls):.3f} s over {calls.size} calls, {so.fluid.runs} runs")
+    assert qb[t >= 0.5].min() > 0.05                    # the bed moves (Q* ~ 0.12-0.14 here)
+    assert dq[t <= 1.5].max() < 1e-6 * qb.max()
+    assert dq[t <= 3.0].max() < 0.01 * qb.max()
+    assert so.fluid.runs == calls.size                   # one OpenFOAM run per call (the prediction holds)
