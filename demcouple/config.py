@@ -527,9 +527,24 @@ class RunControl(_Section):
     settle: bool = True  # prepare and cache a settled bed
     bed_cache: str = ""  # "" = ~/.cache/demcouple/beds
     max_wall_time: float = 0.0  # [s wall clock], 0 = no limit
+    profile_every: int = 5  # [DEM steps] between samples of /profiles_onthefly (profile_sums.py), 0 = off
+    profile_interval: float = 1.0  # [sqrt(d/g~)] rows of /profiles_onthefly (interval means), 0 = off
+    profile_dz: float = 0.05  # [d] box height from the bottom wall to the bed estimate + profile_fine_height
+    profile_fine_height: float = 5.0  # [d] above domain.bed_height_estimate kept at profile_dz
+    profile_stretch: float = 1.2  # [-] growth of the box height per box above the fine region
 
     def _validate(self) -> None:
         k = self._key
+        _range(k("profile_every"), self.profile_every, 0, meaning="the DEM steps between profile samples",
+               fix="0 = no on-the-fly profiles")
+        _range(k("profile_interval"), self.profile_interval, 0.0,
+               meaning="the on-the-fly profile output interval [sqrt(d/g~)]", fix="0 = never")
+        _range(k("profile_dz"), self.profile_dz, 0.0, 1.0, lo_open=True, meaning="the profile box height [d]",
+               fix="default 0.05")
+        _range(k("profile_fine_height"), self.profile_fine_height, 0.0,
+               meaning="the height above the bed estimate with boxes of profile_dz [d]", fix="default 5")
+        _range(k("profile_stretch"), self.profile_stretch, 1.0, 2.0,
+               meaning="the growth of the profile box height above the fine region", fix="default 1.2")
         _range(k("duration"), self.duration, 0.0, lo_open=True, meaning="the simulated time [sqrt(d/g~)]")
         _range(k("seed"), self.seed, 0, 2**63 - 1, meaning="the random seed")
         _range(k("timeseries_interval"), self.timeseries_interval, 0.0, lo_open=True,

@@ -18,6 +18,7 @@ from demcouple.coupling.fluid_forces import apply_drag
 from demcouple.diagnostics import symmetric_power_sums
 from demcouple.dem.system import ContactParameters, DEMSystem
 from demcouple.io.hdf5 import TIMESERIES, RunFileWriter
+from demcouple.profile_sums import ProfileSums
 from demcouple.schedules import TimeInterval, WallTimeInterval
 from demcouple.state import Box, ParticleState
 from demcouple.statistics import block_average, detect_steady_state, relative_error_reached
@@ -93,6 +94,7 @@ class Simulation:
         self.added_mass = np.where(state.fixed == 0, state.mass * ph.added_mass_ratio, 0.0)
         self.velocity_before = np.zeros((n, 3))
         self.dissipation_sums = [0.0, 0.0, 0]  # sum D^c Delta, sum D^d Delta, steps since the last sample
+        self.profile_sums = ProfileSums.from_scene(scene, state)  # on-the-fly box profiles, None when off
         self.beta = np.zeros(n)
         self.u_at_grain = np.zeros(n)
         self.fluid_profile: FluidProfile | None = None  # the column (x-averaged for an x-z channel)
@@ -139,7 +141,9 @@ class Simulation:
         s = self.state
         self.writer = RunFileWriter(self.run_dir / "run.h5", scene_toml=self.scene.to_toml(),
                                     scene_json=self.scene.to_json(), code_version=__version__, radius=s.radius,
-                                    mass=s.mass, fixed=s.fixed, z_faces=self.z_faces, counts=counts)
+                                    mass=s.mass, fixed=s.fixed, z_faces=self.z_faces, counts=counts,
+                                    profiles=None if self.profile_sums is None else
+                                    {"edges": self.profile_sums.edges, "attrs": self.profile_sums.attributes()})
         if self.scene.run.vtk_interval > 0:
             # on resume keep the frames written up to the checkpoint time (the time itself included)
             self.vtk = VTKWriter(self.run_dir, self.scene.run.vtk_interval,
@@ -279,6 +283,8 @@ class Simulation:
                 self.write_snapshot()
             if self.fluid_profile is not None and self.fluid_schedule.is_due(self.time):
                 self.writer.append_fluid(self.time, self.fluid_profile, self.last_drag_force_density)
+            if self.profile_sums is not None:
+                self.profile_sums.write_due(self)
         if self.vtk is not None and self.vtk.is_due(self.time):
             self.vtk.write(self)
         if self.steady_schedule.is_due(self.time):
@@ -338,8 +344,11 @@ class Simulation:
                     3. contact forces at the new positions (predicted end-of-step velocities)
                     4. v += dt/2 a; omega += dt/2 T/I
                     5. drag: implicit relaxation toward u(z_i); deposit phi, f_x, B shares on the fluid cells
+                    6. every-step sums of D^c, D^d (diagnostics.py); every run.profile_every steps the box
+                       profiles of the momentum balance (profile_sums.py, plug-in ProfileSums)
                 step += 1; t = step dt
-                outputs due: time series sample, HDF5 snapshot, fluid profile, VTK frame, steady-state test
+                outputs due: time series sample, HDF5 snapshot, fluid profile, profile row, VTK frame,
+                             steady-state test
             at exit: flush outputs, final checkpoint
         ``checkpoint`` is a callable(sim) that writes a checkpoint (io/checkpoint.py).
         """
@@ -388,6 +397,8 @@ class Simulation:
                 self.dissipation_sums[0] += dc
                 self.dissipation_sums[1] += dd
                 self.dissipation_sums[2] += 1
+                if self.profile_sums is not None:
+                    self.profile_sums.accumulate(self)
                 self.step += 1
                 self.time = self.step * self.dt
                 self._outputs_due()

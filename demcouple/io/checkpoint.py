@@ -4,7 +4,8 @@ Written only at coupling boundaries (the interval accumulators are then empty). 
 spins, forces and torques (the next half kick uses them), the tangential springs as (i, j, spring) triples
 (independent of the neighbour list, which is rebuilt on restore: the force gather sums partners in index order,
 so the rebuild time changes no bit), the wall springs, the fluid profile and the backend's warm-start state,
-the clock, the schedules, the in-memory time series and the output counts of run.h5. The previous checkpoint is
+the clock, the schedules, the in-memory time series, the output counts of run.h5 and the partial interval of the
+on-the-fly profile sums (profile_sums.py; they run across coupling boundaries). The previous checkpoint is
 kept as ``checkpoint.prev.npz`` and used if the newest one is unreadable.
 """
 from __future__ import annotations
@@ -72,6 +73,8 @@ def save_checkpoint(sim, path=None) -> Path:
             arrays["fluid_state_" + key] = np.asarray(value)
         if sim.fluid_velocity_xz is not None:  # x-z channel: the u(x, z) the grains feel
             arrays["fluid_velocity_xz"] = sim.fluid_velocity_xz
+    if getattr(sim, "profile_sums", None) is not None:
+        arrays.update(sim.profile_sums.state_dict())
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
     with open(tmp, "wb") as fh:
         np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
@@ -191,6 +194,8 @@ def _restore(sim, meta: dict, arrays: dict) -> None:
     sim.series = {name: list(arrays["series_" + name]) for name in TIMESERIES}
     sim.dissipation_sums = [float(meta["dissipation_sums"][0]), float(meta["dissipation_sums"][1]),
                             int(meta["dissipation_sums"][2])]
+    if getattr(sim, "profile_sums", None) is not None:
+        sim.profile_sums.load_state_dict(arrays, sim.time)
     if sim.fluid is not None:
         sim.fluid_profile = FluidProfile(z=arrays["profile_z"], u=arrays["profile_u"], l_m=arrays["profile_l_m"],
                                          tau_f=arrays["profile_tau_f"], phi=arrays["profile_phi"],

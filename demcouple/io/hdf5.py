@@ -55,6 +55,41 @@ SNAPSHOT_VECTORS = {
     "fluid_force": ("rho_p g~ d^3", "drag on each grain (buoyancy and gravity excluded); with added mass "
                                     "on, (1 + 0.5/s) m dv/dt = contact_force + m g + fluid_force"),
 }
+PROFILE_GROUP = "profiles_onthefly"
+PROFILE_FIELDS = {  # name -> (units, description); demcouple/profile_sums.py has the equations
+    "count": ("-", "grain centres in the box (mean per sample)"),
+    "phi": ("-", "volume fraction, centre delta: sum V / (area dz) (supplement Eq. S6)"),
+    "phi_slice": ("-", "volume fraction from the exact sphere-slice volumes inside the box"),
+    "rho_phi_vx": ("rho_p sqrt(g~ d)", "momentum density sum m v_x / (area dz) = rho_p phi <v_x>"),
+    "rho_phi_vz": ("rho_p sqrt(g~ d)", "sum m v_z / (area dz) = rho_p phi <v_z>"),
+    "rho_phi_vxvx": ("rho_p g~ d", ("sum m v_x v_x / (area dz); kinetic stress P_kin_xx = this - "
+                                    "rho_phi_vx^2/phi (time means)")),
+    "rho_phi_vzvz": ("rho_p g~ d", "sum m v_z v_z / (area dz)"),
+    "rho_phi_vzvx": ("rho_p g~ d", "sum m v_z v_x / (area dz); P_kin_zx = this - rho_phi_vz rho_phi_vx/phi"),
+    "P_con_xx": ("rho_p g~ d", "contact stress (1/(area dz)) sum_pairs b_x F_x w (line kernel, Eq. S7)"),
+    "P_con_zz": ("rho_p g~ d", "contact stress b_z F_z, line kernel; bottom-wall contacts included"),
+    "P_con_zx": ("rho_p g~ d", "contact stress P_zx = b_z F_x (paper index order), line kernel"),
+    "P_con_xz": ("rho_p g~ d", "contact stress P_xz = b_x F_z, line kernel"),
+    "f_x": ("rho_p g~", ("non-contact force density rho_p phi <a_x>: gravity + drag + added-mass force "
+                         "-m_a dv/dt (mobile grains), -contact force (glued grains)")),
+    "f_z": ("rho_p g~", "rho_p phi <a_z>, as f_x (gravity net of buoyancy)"),
+    "f_am_x": ("rho_p g~", "the added-mass part of f_x, -sum m_a dv_x/dt / (area dz)"),
+    "f_am_z": ("rho_p g~", "the added-mass part of f_z"),
+    "load_x": ("rho_p g~ d", "box average of -int_z^top rho_p phi <a_x> dz' (= P_zx in steady state)"),
+    "load_z": ("rho_p g~ d", "box average of -int_z^top rho_p phi <a_z> dz' (= P_zz in steady state)"),
+    "load_am_x": ("rho_p g~ d", "the added-mass part of load_x"),
+    "load_am_z": ("rho_p g~ d", "the added-mass part of load_z"),
+    "contact_power": ("rho_p g~ sqrt(g~ d)", "sum F^c_(x v_z) / (area dz) (paper Eq. 2 per box)"),
+    "fluid_power": ("rho_p g~ sqrt(g~ d)", "sum F^d_(x v_z) / (area dz), fluid force incl. added mass"),
+    "momentum_above_x": ("rho_p d sqrt(g~ d)", "instantaneous at t (not a mean): box average over z of "
+                                               "(1/area) sum_{z_i > z} m v_x"),
+    "momentum_above_z": ("rho_p d sqrt(g~ d)", "instantaneous at t: as momentum_above_x for m v_z"),
+}
+PROFILE_ROWS = {
+    "t": ("sqrt(d/g~)", "end of the interval"),
+    "t_start": ("sqrt(d/g~)", "start of the interval"),
+    "n_samples": ("-", "DEM steps summed in the interval (one every 'every' steps)"),
+}
 log = logging.getLogger(__name__)
 
 
@@ -77,8 +112,11 @@ class RunFileWriter:
     """Appends time series, snapshots and fluid profiles to run.h5; never touches the simulation."""
 
     def __init__(self, path, *, scene_toml: str, scene_json: str, code_version: str, radius, mass, fixed,
-                 z_faces=None, counts: dict | None = None):
+                 z_faces=None, counts: dict | None = None, profiles: dict | None = None):
+        """``profiles``: {"edges": (n_boxes + 1,), "attrs": {...}} creates ``/profiles_onthefly`` (or checks it
+        on resume: other boxes or another cadence are a RunFileError)."""
         self.path = Path(path)
+        self._profiles = profiles
         n = radius.shape[0]
         self._n = n
         self._lock = _lock_writer(self.path)
@@ -130,11 +168,15 @@ class RunFileWriter:
                     ("tau_f", max(nf - 1, 0), "rho_p g~ d", "fluid shear stress per cell"),
                     ("drag_force_density", max(nf - 1, 0), "rho_p g~", "f_x: drag on grains per volume")):
                 _ds(fl, name, (0, size), (None, size), "f8", (16, max(size, 1)), units, desc)
+            if self._profiles is not None:
+                _create_profiles(f, self._profiles)
             self.file.swmr_mode = True
         else:
             self.file = _open_for_resume(self.path, counts)
             try:
                 _truncate(self.file, counts)
+                if self._profiles is not None:
+                    _check_or_create_profiles(self.file, self._profiles)
             except RunFileError:
                 self.file.close()
                 raise
@@ -144,8 +186,11 @@ class RunFileWriter:
     def counts(self) -> dict:
         """Sample counts (for checkpoints)."""
         f = self.file
-        return {"timeseries": int(f["timeseries/t"].shape[0]), "snapshots": int(f["snapshots/t"].shape[0]),
-                "contacts": int(f["contacts/pair_i"].shape[0]), "fluid": int(f["fluid/t"].shape[0])}
+        out = {"timeseries": int(f["timeseries/t"].shape[0]), "snapshots": int(f["snapshots/t"].shape[0]),
+               "contacts": int(f["contacts/pair_i"].shape[0]), "fluid": int(f["fluid/t"].shape[0])}
+        if PROFILE_GROUP in f:
+            out["profiles"] = int(f[PROFILE_GROUP + "/t"].shape[0])
+        return out
 
     @staticmethod
     def _append(ds, values) -> None:
@@ -185,6 +230,16 @@ class RunFileWriter:
         self._append(fl["t"], [t])
         self.file.flush()
 
+    def append_profiles(self, row: dict) -> None:
+        """Append one interval row {PROFILE_FIELDS name: (n_boxes,), "t", "t_start", "n_samples"} and flush."""
+        g = self.file[PROFILE_GROUP]
+        for name in PROFILE_FIELDS:
+            self._append(g[name], np.asarray(row[name], dtype=np.float64)[None])
+        self._append(g["t_start"], [row["t_start"]])
+        self._append(g["n_samples"], [row["n_samples"]])
+        self._append(g["t"], [row["t"]])  # last: a row counts once its time is written
+        self.file.flush()
+
     def close(self) -> None:
         if self.file.id.valid:
             self.file.flush()
@@ -212,17 +267,53 @@ def _lock_writer(path: Path):
     return fh
 
 
+def _create_profiles(f, profiles: dict) -> None:
+    """The ``/profiles_onthefly`` group: static edges, attributes, empty resizable rows (before SWMR mode)."""
+    edges = np.asarray(profiles["edges"], dtype=np.float64)
+    nb = edges.size - 1
+    g = f.create_group(PROFILE_GROUP)
+    g.attrs["description"] = ("interval means of box profiles summed every 'every' DEM steps "
+                              "(demcouple/profile_sums.py: equations; docs/postprocess.md: the momentum balance)")
+    for key, value in profiles.get("attrs", {}).items():
+        g.attrs[key] = value
+    e = g.create_dataset("edges", data=edges)
+    e.attrs["units"] = "d"
+    e.attrs["description"] = "box edges (n_boxes + 1,)"
+    for name, (units, desc) in PROFILE_ROWS.items():
+        _ds(g, name, (0,), (None,), "i8" if name == "n_samples" else "f8", (256,), units, desc)
+    for name, (units, desc) in PROFILE_FIELDS.items():
+        _ds(g, name, (0, nb), (None, nb), "f8", (16, nb), units, desc)
+
+
+def _check_or_create_profiles(f, profiles: dict) -> None:
+    """On resume: create the group (a run.h5 written without it) or check that boxes and cadence are the same."""
+    if PROFILE_GROUP not in f:
+        _create_profiles(f, profiles)
+        return
+    g = f[PROFILE_GROUP]
+    edges = np.asarray(profiles["edges"], dtype=np.float64)
+    same = g["edges"].shape == edges.shape and np.array_equal(g["edges"][...], edges)
+    same &= int(g.attrs.get("every", -1)) == int(profiles.get("attrs", {}).get("every", -1))
+    if not same:
+        raise RunFileError(f"{f.filename}: /{PROFILE_GROUP} was written with other boxes or another cadence; "
+                           f"resume with the run's own run.profile_* keys")
+
+
 def _resizable(f):
     """(dataset, count key) of every dataset that grows with the run."""
     for group, key in (("timeseries", "timeseries"), ("snapshots", "snapshots"), ("contacts", "contacts"),
-                       ("fluid", "fluid")):
+                       ("fluid", "fluid"), (PROFILE_GROUP, "profiles")):
+        if group not in f:
+            continue
         for name, ds in f[group].items():
-            if not (group == "fluid" and name == "z"):
+            if not (group == "fluid" and name == "z") and not (group == PROFILE_GROUP and name == "edges"):
                 yield ds, key
 
 
 def _truncate(f, counts: dict) -> None:
-    """Cut every growing dataset to the checkpoint's count (never grow one: that would be a gap of zeros)."""
+    """Cut every growing dataset to the checkpoint's count (never grow one: that would be a gap of zeros).
+    A group the checkpoint has no count for (``/profiles_onthefly`` created after it) is cut to 0 rows."""
+    counts = {"profiles": 0, **counts}
     for ds, key in _resizable(f):
         if ds.shape[0] < counts[key]:
             raise RunFileError(f"{f.filename}: {ds.name} holds {ds.shape[0]} rows but the checkpoint counts "
@@ -317,6 +408,17 @@ class RunFileReader:
         start, count = int(sn["contact_start"][k]), int(sn["contact_count"][k])
         for name in ("pair_i", "pair_j", "force", "branch"):
             out["contact_" + name] = c[name][start:start + count]
+        return out
+
+    def profiles(self) -> dict[str, np.ndarray] | None:
+        """``/profiles_onthefly`` rows (dict of arrays, plus "edges" and the group attributes), or None."""
+        if PROFILE_GROUP not in self.file:
+            return None
+        g = self.file[PROFILE_GROUP]
+        n = g["t"].shape[0]
+        out = {name: g[name][:n] for name in (*PROFILE_ROWS, *PROFILE_FIELDS)}
+        out["edges"] = g["edges"][:]
+        out.update({k: v for k, v in g.attrs.items() if k != "description"})
         return out
 
     def fluid(self) -> dict[str, np.ndarray]:

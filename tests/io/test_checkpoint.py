@@ -46,7 +46,7 @@ def options(tmp_path_factory):
     cache = tmp_path_factory.mktemp("beds")
     return ["--quiet", "--set", "domain.length=15", "--set", f"run.bed_cache={cache}",
             "--set", "run.vtk_interval=0.5", "--set", "run.snapshot_interval=0.5",
-            "--set", "run.fluid_output_interval=0.5"]
+            "--set", "run.fluid_output_interval=0.5", "--set", "run.profile_interval=0.7"]
 
 
 @pytest.fixture(scope="module")
@@ -104,6 +104,12 @@ def assert_identical_runs(ref, other):
         for key in f_ref:
             np.testing.assert_array_equal(f[key], f_ref[key], err_msg=f"fluid {key}", strict=True)
         assert r.file["contacts/pair_i"].shape == r_ref.file["contacts/pair_i"].shape
+        # on-the-fly profile rows (profile_interval 0.7: T_HALF = 1 falls inside an interval, whose partial sums
+        # travel in the checkpoint)
+        p_ref, p = r_ref.profiles(), r.profiles()
+        assert p_ref["t"].size == p["t"].size == 2
+        for key in p_ref:
+            np.testing.assert_array_equal(p[key], p_ref[key], err_msg=f"profiles {key}", strict=True)
 
 
 def assert_one_line_error(r, *words):

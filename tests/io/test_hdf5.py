@@ -211,3 +211,73 @@ def test_a_second_writer_is_refused_while_the_first_is_open(tmp_path):
     w.close()
     with RunFileReader(path) as r:
         np.testing.assert_array_equal(r.timeseries()["t"], np.arange(4.0))
+
+
+# ------------------------------------------------------------------ /profiles_onthefly
+EDGES = np.array([0.0, 0.05, 0.1, 0.2, 0.5])
+
+
+def _profile_writer(path, counts=None, edges=EDGES, every=5):
+    rng = np.random.default_rng(3)
+    radius = rng.uniform(0.4, 0.6, N)
+    return RunFileWriter(path, scene_toml="", scene_json="{}", code_version="t", radius=radius, mass=radius**3,
+                         fixed=np.zeros(N), z_faces=Z, counts=counts,
+                         profiles={"edges": edges, "attrs": {"every": every, "interval": 1.0}})
+
+
+def _profile_row(k):
+    from demcouple.io.hdf5 import PROFILE_FIELDS
+
+    rng = np.random.default_rng(300 + k)
+    row = {name: rng.normal(size=EDGES.size - 1) for name in PROFILE_FIELDS}
+    return dict(row, t=float(k + 1), t_start=float(k), n_samples=100 + k)
+
+
+def test_profile_rows_round_trip_and_resume_truncation(tmp_path):
+    from demcouple.io.hdf5 import PROFILE_FIELDS
+
+    path = tmp_path / "run.h5"
+    w = _profile_writer(path)
+    rows = [_profile_row(k) for k in range(3)]
+    w.append_profiles(rows[0])
+    w.append_profiles(rows[1])
+    counts = w.counts()
+    assert counts["profiles"] == 2
+    w.append_profiles(rows[2])  # after the checkpoint: dropped on resume
+    w.close()
+    w = _profile_writer(path, counts=counts)
+    w.append_profiles(_profile_row(7))
+    w.close()
+    with RunFileReader(path) as r:
+        p = r.profiles()
+        g = r.file["profiles_onthefly"]
+        for name, (units, _) in PROFILE_FIELDS.items():
+            assert g[name].attrs["units"] == units and g[name].attrs["description"]
+    np.testing.assert_array_equal(p["edges"], EDGES)
+    np.testing.assert_array_equal(p["t"], [1.0, 2.0, 8.0])
+    np.testing.assert_array_equal(p["n_samples"], [100, 101, 107])
+    np.testing.assert_array_equal(p["phi"][1], rows[1]["phi"])
+    assert p["every"] == 5
+
+
+def test_profile_group_on_resume(tmp_path):
+    """A run.h5 written without the group gets it on resume; other boxes or another cadence are refused."""
+    path = tmp_path / "run.h5"
+    w = _writer(path)
+    w.append_timeseries(_rows(0, 3))
+    counts = w.counts()
+    w.close()
+    w = _profile_writer(path, counts=counts)
+    w.append_profiles(_profile_row(0))
+    counts = w.counts()
+    w.close()
+    with RunFileReader(path) as r:
+        assert r.profiles()["t"].tolist() == [1.0]
+    with pytest.raises(RunFileError, match="other boxes or another cadence"):
+        _profile_writer(path, counts=counts, edges=EDGES * 2)
+    with pytest.raises(RunFileError, match="other boxes or another cadence"):
+        _profile_writer(path, counts=counts, every=1)
+    # a checkpoint older than the group (no "profiles" count): its rows are cut to none
+    w = _profile_writer(path, counts={k: v for k, v in counts.items() if k != "profiles"})
+    assert w.counts()["profiles"] == 0
+    w.close()
