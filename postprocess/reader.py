@@ -137,6 +137,25 @@ class RunData:
         drag-only ``fluid_force`` (old files), 0 when ``fluid_force`` includes the added-mass force."""
         return 0.0 if self.fluid_force_has_added_mass else self.added_mass_ratio
 
+    @property
+    def has_every_step_dissipation(self) -> bool:
+        """True when ``/timeseries`` holds the every-step D^c*, D^d* of paper Eq. (2) (runs since commit
+        266c9c1); older files have only the snapshots to estimate them from."""
+        return "D_c_star" in self.timeseries and "D_d_star" in self.timeseries
+
+    def onthefly_rows(self) -> dict[str, Any] | None:
+        """The rows of ``/profiles_onthefly`` (every field, "t", "t_start", "n_samples", "edges" and the group
+        attributes "every", "interval", "dt", "area"), or None for a run.h5 without it (``onthefly.py``)."""
+        with h5py.File(self.path / "run.h5", "r") as f:
+            if "profiles_onthefly" not in f:
+                return None
+            g = f["profiles_onthefly"]
+            n = g["t"].shape[0]
+            out: dict[str, Any] = {k: g[k][:n] for k in g if k != "edges"}
+            out["edges"] = g["edges"][...]
+            out.update({k: v for k, v in g.attrs.items() if k != "description"})
+        return out
+
     def snapshots(self, start: int = 0, stop: int | None = None, stride: int = 1) -> Iterator[Snapshot]:
         """Yield snapshots ``start:stop:stride`` one at a time (memory: one snapshot)."""
         yield from _iter_snapshots(self.path / "run.h5", start, stop, stride)

@@ -22,6 +22,9 @@ def _fv(f: FitValue) -> str:
     return f"{f.value:.4g} [{lo}, {hi}]"
 
 
+_SOURCE = {"timeseries": "every step", "profiles_onthefly": "on the fly", "snapshots": "snapshots"}
+
+
 def _num(x: float, fmt: str = ".4g") -> str:
     return "n/a" if x is None or not math.isfinite(x) else format(x, fmt)
 
@@ -53,13 +56,21 @@ def write_report(fit: ScalingFit, results: Sequence, out_dir: Path, figures: Seq
                      f"b_c/(a_c + a_d) = {_num(g.b_c.value / s)} vs c_M | Eq. 3 |")
     L += ["", "a_c is the bed-contact (linear in M*) and b_c the binary-collision (quadratic) coefficient, as in "
           "Eq. (3); the paper's defining sentence swaps the names.", "",
-          "## Runs", "", "| s | Ga | Θ | M* | Q* | vx* | z_r | D^c* | D^d* | (½Q*cosα − D^c* − D^d*)/(½Q*cosα) |",
-          "|---|---|---|---|---|---|---|---|---|---|"]
+          "## Runs", "", "| s | Ga | Θ | M* | Q* | vx* | z_r | D^c* | D^d* | (½Q*cosα − D^c* − D^d*)/(½Q*cosα) "
+          "| D from | max momentum residual zx, zz (from) |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(results, key=lambda r: (r.s, r.Ga, r.Theta)):
         L.append(f"| {r.s:g} | {r.Ga:g} | {r.Theta:g} | {_num(r.M_star)} ± {_num(r.M_star_err, '.2g')} | "
                  f"{_num(r.Q_star)} ± {_num(r.Q_star_err, '.2g')} | {_num(r.vx_star)} | {_num(r.z_r)} | "
-                 f"{_num(r.D_c_star)} | {_num(r.D_d_star)} | {_num(r.balance_residual, '.3f')} |")
-    L += ["", "Notes: " + " ".join(fit.notes), ""]
+                 f"{_num(r.D_c_star)} | {_num(r.D_d_star)} | {_num(r.balance_residual, '.3f')} | "
+                 f"{_SOURCE.get(getattr(r, 'energy_balance_source', ''), 'snapshots')} | "
+                 f"{_num(getattr(r, 'momentum_residual_zx', math.nan), '.3f')}, "
+                 f"{_num(getattr(r, 'momentum_residual_zz', math.nan), '.3f')} "
+                 f"({_SOURCE.get(getattr(r, 'momentum_balance_source', ''), 'snapshots')}) |")
+    L += ["", "D from / momentum residual from: *every step* / *on the fly* = sums over the DEM steps of the run "
+          "(`/timeseries` D_c_star, D_d_star; `/profiles_onthefly`), *snapshots* = the sparse snapshots (older "
+          "run.h5 files; collision terms sampled too sparsely to decide 5 % / 3 %).", "",
+          "Notes: " + " ".join(fit.notes), ""]
     if figures:
         L += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
     path = out_dir / "report.md"

@@ -16,7 +16,8 @@ import numpy as np
 from .profiles import BinningRule, Profiles, ProfileAccumulator, make_edges
 
 __all__ = ["TransportResult", "bed_elevation", "dissipation_split", "transport_layer_thickness",
-           "momentum_balance", "momentum_balance_residual", "block_sem", "analyze_samples", "analyze_run"]
+           "momentum_balance", "momentum_balance_residual", "block_sem", "analyze_samples", "analyze_run",
+           "every_step_energy_balance", "analysis_window", "glued_layer_top"]
 
 
 @dataclass(frozen=True)
@@ -31,8 +32,15 @@ class TransportResult:
     multi-run collapse of ``scaling.fit_zc_collapse`` gives the offset). ``mu_b`` = -P_zx(z_r)/P_zz(z_r).
     Supplement Eqs. S19: ``P_zz_zr`` ~ M g~ cos(alpha), ``-P_zx_zr`` = tau - ``tau_f_zr`` + M g sin(alpha)
     (``tau_f_zr`` from ``/fluid/tau_f`` averaged over the same window; nan without fluid output).
-    ``momentum_residual_zz``/``_zx``: max over the box edges above the glued layer of
+    ``momentum_residual_zz``/``_zx``: max over the boxes above the glued layer of
     |P_zi - (-int_z rho_p phi <a_i>)| / max|P_zi| (``momentum_balance_residual``).
+
+    Sources (``analyze_run``). ``energy_balance_source``: "timeseries" when run.h5 has the every-step D^c*, D^d*
+    (then ``D_c_star``, ``D_d_star``, ``balance_residual`` and its error come from ``/timeseries`` over the same
+    window, with ``balance_Q_star`` = the mean Q* of those rows), else "snapshots" (the particle sums of the
+    snapshots, always kept in ``D_c_star_snapshots``, ``D_d_star_snapshots``). ``momentum_balance_source``:
+    "profiles_onthefly" when run.h5 has ``/profiles_onthefly`` rows covering the window (the momentum residuals
+    then come from them, ``onthefly.py``), else "snapshots".
     """
 
     s: float
@@ -69,6 +77,11 @@ class TransportResult:
     tau_f_zr: float = float("nan")
     momentum_residual_zz: float = float("nan")
     momentum_residual_zx: float = float("nan")
+    D_c_star_snapshots: float = float("nan")
+    D_d_star_snapshots: float = float("nan")
+    balance_Q_star: float = float("nan")
+    energy_balance_source: str = "snapshots"
+    momentum_balance_source: str = "snapshots"
 
     def to_dict(self) -> dict:
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
@@ -270,7 +283,7 @@ def analyze_samples(samples: Callable[[], Iterable], mass, radius, area: float, 
     z_c = z_r + zc_offset
     e, d_up, d_down = dissipation_split(prof)
     fixed_arr = np.zeros(mass.size, bool) if fixed is None else np.asarray(fixed, bool)
-    z_min = float(2.0 * radius[fixed_arr].max() + 0.1) if fixed_arr.any() else -np.inf
+    z_min = glued_layer_top(radius, fixed_arr)
     _, mres, _ = momentum_balance_residual(prof, z_min)
     mres = np.abs(mres)
     result = TransportResult(
@@ -280,6 +293,7 @@ def analyze_samples(samples: Callable[[], Iterable], mass, radius, area: float, 
         D_c_star=float(Dc / rs), D_c_star_err=block_sem(Dc_t, n_blocks) / rs, D_d_star=float(Dd / rs),
         D_d_star_err=block_sem(Dd_t, n_blocks) / rs, D_c_star_S=Dc_S / rs, D_d_star_S=Dd_S / rs,
         balance_residual=residual, balance_residual_err=float(residual_err), mu_b=mu_b, z_c=float(z_c),
+        D_c_star_snapshots=float(Dc / rs), D_d_star_snapshots=float(Dd / rs), balance_Q_star=float(Q / rs),
         h_c=transport_layer_thickness(prof, z_c), D_c_up_star_zc=_interp_edges(e, d_up, z_c) / rs,
         D_c_down_star_zc=_interp_edges(e, d_down, z_c) / rs, P_zz_zr=float(Pzz), P_zx_zr=float(Pzx),
         momentum_residual_zz=float(np.nanmax(mres[:, 2])) if mres.size else float("nan"),
@@ -299,13 +313,68 @@ def analyze_run(run, start: int | None = None, stop: int | None = None, stride: 
     prof, res = analyze_samples(samples, run.mass, run.radius, run.area, run.s, run.Ga, run.Theta, run.slope_deg,
                                 rule=rule, zc_offset=zc_offset, added_mass_ratio=run.added_mass_correction,
                                 fixed=run.fixed, zr_window=zr_window)
+    import dataclasses
+
     fl = run.fluid
     if {"t", "z", "tau_f"} <= set(fl) and run.n_snapshots > first and fl["t"].size:
-        import dataclasses
-
         sel = fl["t"] >= run.snapshot_t[first]
         if sel.any():
             zc = 0.5 * (fl["z"][1:] + fl["z"][:-1])
             tau_f = float(np.interp(res.z_r, zc, fl["tau_f"][sel].mean(axis=0)))
             res = dataclasses.replace(res, tau_f_zr=tau_f)
+    t_from, t_to = analysis_window(run, first, stop)
+    eq2 = every_step_energy_balance(run.timeseries, t_from, t_to, run.s, run.slope_deg)
+    if eq2 is not None:
+        res = dataclasses.replace(res, **eq2)
+    rows = run.onthefly_rows()
+    if rows is not None:
+        from .onthefly import onthefly_profiles, select_rows
+
+        if select_rows(rows, t_from, t_to).size:
+            fly = onthefly_profiles(rows, t_from, t_to)
+            _, mres, _ = momentum_balance_residual(fly, glued_layer_top(run.radius, run.fixed))
+            mres = np.abs(mres)
+            res = dataclasses.replace(
+                res, momentum_balance_source="profiles_onthefly",
+                momentum_residual_zz=float(np.nanmax(mres[:, 2])) if mres.size else float("nan"),
+                momentum_residual_zx=float(np.nanmax(mres[:, 0])) if mres.size else float("nan"))
     return prof, res
+
+
+def glued_layer_top(radius, fixed) -> float:
+    """Lowest height [d] the momentum checks start at: 2 r_max of the glued grains + 0.1 d (-inf without)."""
+    fixed = np.asarray(fixed, bool)
+    return float(2.0 * np.asarray(radius)[fixed].max() + 0.1) if fixed.any() else -np.inf
+
+
+def analysis_window(run, first: int, stop: int | None = None) -> tuple[float, float]:
+    """(t_from, t_to) [sqrt(d/g~)] of the snapshots first:stop (t_to = inf when the window runs to the end)."""
+    t = run.snapshot_t
+    t_from = float(t[first]) if first < t.size else math.inf
+    t_to = math.inf if stop is None or stop >= t.size else float(t[max(stop - 1, 0)])
+    return t_from, t_to
+
+
+def every_step_energy_balance(ts: dict, t_from: float, t_to: float, s: float, slope_deg: float = 0.0,
+                              n_blocks: int = 10) -> dict | None:
+    """Paper Eq. (2) from the every-step time series rows with t_from < t <= t_to (each row's D^c*, D^d* is the
+    mean over the DEM steps since the previous row, so these rows cover (t_from, t_to]); None when run.h5 has no
+    such columns or fewer than 2 finite rows in the window. Keys are ``TransportResult`` fields."""
+    if "D_c_star" not in ts or "D_d_star" not in ts or "Q_star" not in ts:
+        return None
+    t = np.asarray(ts["t"], float)
+    tol = 1e-9 * max(1.0, abs(t_from) if math.isfinite(t_from) else 1.0)
+    dc, dd, q = (np.asarray(ts[k], float) for k in ("D_c_star", "D_d_star", "Q_star"))
+    sel = (t > t_from + tol) & (t <= t_to + tol) & np.isfinite(dc) & np.isfinite(dd) & np.isfinite(q)
+    if np.count_nonzero(sel) < 2:
+        return None
+    dc, dd, q = dc[sel], dd[sel], q[sel]
+    half = 0.5 * q * math.cos(math.radians(slope_deg))
+    res_t = half - dc - dd
+    half_mean = float(half.mean())
+    ok = half_mean != 0
+    return {"D_c_star": float(dc.mean()), "D_c_star_err": block_sem(dc, n_blocks), "D_d_star": float(dd.mean()),
+            "D_d_star_err": block_sem(dd, n_blocks), "balance_Q_star": float(q.mean()),
+            "balance_residual": float(res_t.mean() / half_mean) if ok else float("nan"),
+            "balance_residual_err": block_sem(res_t, n_blocks) / abs(half_mean) if ok else float("nan"),
+            "energy_balance_source": "timeseries"}

@@ -1,21 +1,25 @@
 """The analysis on a real steady run (issue 4, "On a real steady run").
 
 One small fluvial run per session (module fixture): quasi-2D slab 25 d long, s = 2.65, Ga = 50, Theta = 0.2,
-212 grains, DURATION = 120 time units with snapshots every 0.1, analysed from T_START = 60 (600 samples).
+212 grains, DURATION = 120 time units with snapshots every 0.1, analysed from T_START = 60 (600 snapshots; 60
+rows of /profiles_onthefly, i.e. ~10^4 sampled DEM steps at the default run.profile_every = 5).
 
 Checks:
 - the local momentum balance dP_zi/dz = rho_p phi <a_i> (integrated from the top: P_zi(z) = -int_z rho_p phi
-  <a_i>, both as box averages) within 3 % of max|P_zi| in every box above the glued layer, for i = z and x;
-- the paper's Eq. (2), 1/2 Q* = D^c* + D^d*, within 5 %;
+  <a_i>, both as box averages) within 3 % of max|P_zi| in every box above the glued layer, for i = z and x, from
+  the profiles summed during the run (demcouple/profile_sums.py); the same balance closed with the change of the
+  momentum above each box over the window (the exact finite-window form) to 1 %; the added-mass force in a is
+  the inertia term -eps dP_kin/dz;
+- the paper's Eq. (2), 1/2 Q* = D^c* + D^d*, within 5 %, from the every-step sums of the time series;
 - the supplement relations at z_r: P_zz(z_r) ~ M g~ and -P_zx(z_r) = tau - tau_f(z_r) (Eq. S19a, S19b), the
   latter within 10 % of tau (the fluid's source is deposited over grain volumes, the stress uses centres).
 
-Snapshot statistics. The contact terms (P^con, D^c) are sampled at the snapshot instants; in the transport layer
-they are dominated by collisions (contact time 0.022, i.e. a rare event per snapshot), so their error falls only
-as 1/sqrt(number of snapshots). The strict tolerances of the issue need dense snapshots: here every 0.1 after
-T_START (600 samples of a 25 d slab). Where the blocked standard error of a check is itself above a third of
-its tolerance, the strict check cannot decide and is reported as xfail with the numbers; the statistical check
-(|residual| < 3 standard errors) must pass in every case.
+Snapshot statistics (why the balances no longer use the snapshots): the contact terms (P^con, D^c) sampled at
+snapshot instants are dominated by collisions (contact time 0.022), so their error falls only as 1/sqrt(number of
+snapshots): at 600 snapshots the x balance was off by 5.7-8 % and Eq. (2) by 2-22 %, both within their large
+block errors. Summed every 5 DEM steps (4 samples per collision) the sampling error is 0.07 % of max|P_zx|
+(measured against every step on the same trajectory); the block error left is that of the finite window (the
+momentum above z changes over each block), which the exact finite-window form removes.
 """
 from __future__ import annotations
 
@@ -28,9 +32,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from postprocess.profiles import ProfileAccumulator
+from postprocess.onthefly import momentum_balance_forms, onthefly_blocks, onthefly_profiles
 from postprocess.reader import read_run
-from postprocess.transport import analyze_run, momentum_balance_residual
+from postprocess.transport import analyze_run, glued_layer_top, momentum_balance_residual
 
 ROOT = Path(__file__).resolve().parents[2]
 LENGTH = 25.0  # [d]
@@ -57,28 +61,22 @@ def real_run(tmp_path_factory):
     return run, start, prof, res
 
 
-def _z_min(run, prof):
-    """Top of the glued layer: below it the bottom-wall contacts (not in the pair list) carry the load."""
-    with_fixed = np.nonzero(run.fixed)[0]
-    return float(prof.z[0] if with_fixed.size == 0 else run.radius[with_fixed].max() * 2.0 + 0.1)
-
-
-def _block_residuals(run, start, prof, z_min):
-    """Per-block (P_zi - load_i)/scale_i on the profile's boxes, shape (N_BLOCKS, n_boxes, 3)."""
-    snaps = list(run.snapshots(start))
-    out = []
-    for idx in np.array_split(np.arange(len(snaps)), N_BLOCKS):
-        acc = ProfileAccumulator(prof.edges, run.area, run.mass, run.radius, run.gravity, run.added_mass_correction,
-                                 run.fixed)
-        for k in idx:
-            s = snaps[k]
-            acc.add(s.position, s.velocity, s.contact_force, s.fluid_force, s.pair_i, s.pair_j, s.pair_force,
-                    s.pair_branch)
-        bp = acc.result()
-        out.append((bp.P[:, 2, :] - bp.load)[bp.z >= z_min])
-    _, _, scale = momentum_balance_residual(prof, z_min)
+def _balance(run, start, form, z_min, n_blocks=N_BLOCKS):
+    """(z, residual (n, 3), block standard error (n, 3), scale (3,)) of one form of the box balance
+    (``onthefly.momentum_balance_forms``) over the analysis window, boxes above z_min; residual / max|stress|."""
+    rows = run.onthefly_rows()
+    t0 = float(run.snapshot_t[start])
+    eps = run.added_mass_ratio
+    fly = onthefly_profiles(rows, t0)
+    stress, load = momentum_balance_forms(fly, eps)[form]
+    keep = fly.z >= z_min
+    scale = np.abs(stress[keep]).max(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):  # y: 0/0 in quasi-2D
-        return np.array(out) / scale
+        r = (stress - load)[keep] / scale
+        blocks = np.array([(lambda sl: sl[0] - sl[1])(momentum_balance_forms(b, eps)[form])[keep] / scale
+                           for b in onthefly_blocks(rows, t0, n_blocks=n_blocks)])
+    sem = blocks.std(axis=0, ddof=1) / math.sqrt(blocks.shape[0])
+    return fly.z[keep], r, sem, scale
 
 
 def test_run_is_steady_and_transporting(real_run):
@@ -94,35 +92,74 @@ def test_run_is_steady_and_transporting(real_run):
 
 @pytest.mark.parametrize("comp", [2, 0], ids=["zz", "zx"])
 def test_momentum_balance(real_run, comp):
+    """The steady box balance P_zi = -int_z rho_p phi <a_i> within 3 % of max|P_zi| in every box above the glued
+    layer (issue 4), a including the added-mass force -m_a dv/dt. Measured on this run: zz 0.05 %, zx 0.95 % at the
+    bed surface with a block error of 1.8 % (the finite-window term of the next test)."""
     run, start, prof, res = real_run
-    z_min = _z_min(run, prof)
-    z, r, scale = momentum_balance_residual(prof, z_min)
-    err = _block_residuals(run, start, prof, z_min)[:, :, comp]
-    sem = err.std(axis=0, ddof=1) / math.sqrt(N_BLOCKS)
+    assert res.momentum_balance_source == "profiles_onthefly"
+    z_min = glued_layer_top(run.radius, run.fixed)
+    z, r, sem, scale = _balance(run, start, "added_mass_force", z_min)
     worst = int(np.nanargmax(np.abs(r[:, comp])))
     msg = (f"P_z{'xyz'[comp]}: worst |residual| {abs(r[worst, comp]):.3%} of scale {scale[comp]:.4g} at z = "
-           f"{z[worst]:.2f} (block s.e. there {sem[worst]:.2%}; max s.e. {sem.max():.2%})")
+           f"{z[worst]:.2f} (block s.e. there {sem[worst, comp]:.2%}; max s.e. {sem[:, comp].max():.2%})")
     print(msg)
-    # statistical: never beyond 4 standard errors (plus 0.5 % for the edge interpolation of the box averages)
-    assert np.all(np.abs(r[:, comp]) <= 4 * sem + 0.005), msg
-    if sem.max() > 0.01:
-        pytest.xfail("snapshot statistics cannot decide the 3 % criterion: " + msg)
     assert np.all(np.abs(r[:, comp]) <= 0.03), msg
+    assert np.all(np.abs(r[:, comp]) <= 4 * sem[:, comp] + 0.002), msg  # and consistent with its statistics
+    # transport.json's numbers are the same check
+    assert getattr(res, f"momentum_residual_z{'xyz'[comp]}") == pytest.approx(np.nanmax(np.abs(r[:, comp])),
+                                                                            rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("comp", [2, 0], ids=["zz", "zx"])
+def test_momentum_balance_closes_with_the_window_momentum_change(real_run, comp):
+    """The exact balance of the finite window, P_con_zi + rho_p phi <v_z v_i> - load_i = dPi_i/dt (Pi_i: the
+    momentum above each box, at the window's ends), within 1 % of max|P_zi| at every height including the glued
+    layer: nothing systematic (added mass, wall, glue, kernel or box edges) is missing from the balance; what
+    the steady form leaves is this boundary term. Measured: zz 0.005 %, zx 0.17 % (block s.e. 0.11 %: the
+    sampling every 5 steps)."""
+    run, start, prof, res = real_run
+    z, r, sem, scale = _balance(run, start, "unsteady", -np.inf)
+    worst = int(np.nanargmax(np.abs(r[:, comp])))
+    msg = (f"P_z{'xyz'[comp]} with dPi/dt: worst |residual| {abs(r[worst, comp]):.3%} of {scale[comp]:.4g} at "
+           f"z = {z[worst]:.2f} (block s.e. {sem[worst, comp]:.2%})")
+    print(msg)
+    assert np.all(np.abs(r[:, comp]) <= 0.01), msg
+
+
+def test_added_mass_force_is_the_inertia_term(real_run):
+    """-<sum m_a dv/dt> above z (load_am) equals eps P_kin (eps = C_a/s): a with the added-mass force and the plain
+    P, or a without it and P_con + (1 + eps) P_kin, are one balance; leaving the added mass out altogether misses
+    eps P_kin_zx, larger than the 3 % tolerance at the bed surface (measured: eps P_kin_zx up to 3.9 % of
+    max|P_zx|, the balance without it off by 4.7 %; |load_am_x + eps P_kin_zx| <= 0.2 %)."""
+    run, start, prof, res = real_run
+    fly = onthefly_profiles(run.onthefly_rows(), float(run.snapshot_t[start]))
+    eps = run.added_mass_ratio
+    assert eps == pytest.approx(0.5 / 2.65)
+    keep = fly.z >= glued_layer_top(run.radius, run.fixed)
+    scale = np.abs(fly.P[keep, 2, 0]).max()
+    missing = eps * fly.P_kin[keep, 2, 0]
+    print(f"eps max|P_kin_zx| = {np.abs(missing).max() / scale:.2%} of max|P_zx|; "
+          f"max|load_am_x + eps P_kin_zx| = {np.abs(fly.load_am[keep, 0] + missing).max() / scale:.2%}")
+    assert np.abs(fly.load_am[keep, 0] + missing).max() <= 0.01 * scale
+    assert np.abs(missing).max() > 0.03 * scale
+    _, r_am, _, _ = _balance(run, start, "added_mass_inertia", glued_layer_top(run.radius, run.fixed))
+    assert np.all(np.abs(r_am[:, 0]) <= 0.03)
 
 
 def test_eq2_energy_balance(real_run):
+    """Paper Eq. (2), 1/2 Q* = D^c* + D^d*, within 5 % of 1/2 Q*, D^c*, D^d* from the every-step sums of the time
+    series over the analysis window (measured on this run: 0.05 +- 1.3 %)."""
     run, start, prof, res = real_run
-    msg = (f"Eq. (2): 1/2 Q* = {0.5 * res.Q_star:.4g}, D^c* = {res.D_c_star:.4g} +- {res.D_c_star_err:.2g}, "
+    msg = (f"Eq. (2): 1/2 Q* = {0.5 * res.balance_Q_star:.4g}, D^c* = {res.D_c_star:.4g} +- {res.D_c_star_err:.2g}, "
            f"D^d* = {res.D_d_star:.4g} +- {res.D_d_star_err:.2g}; residual {res.balance_residual:.2%} "
-           f"+- {res.balance_residual_err:.2%}")
+           f"+- {res.balance_residual_err:.2%} ({res.energy_balance_source})")
     print(msg)
-    # the supplement integral forms agree with the particle sums (same samples)
-    assert res.D_c_star_S == pytest.approx(res.D_c_star, rel=1e-6)
-    assert res.D_d_star_S == pytest.approx(res.D_d_star, rel=0.05, abs=0.002)
-    assert abs(res.balance_residual) <= 3 * res.balance_residual_err + 0.01, msg
-    if res.balance_residual_err > 0.05 / 3:
-        pytest.xfail("snapshot statistics cannot decide the 5 % criterion: " + msg)
+    assert res.energy_balance_source == "timeseries"
     assert abs(res.balance_residual) <= 0.05, msg
+    assert abs(res.balance_residual) <= 3 * res.balance_residual_err + 0.01, msg
+    # the same window's snapshots: the supplement integral forms agree with the snapshot particle sums
+    assert res.D_c_star_S == pytest.approx(res.D_c_star_snapshots, rel=1e-6)
+    assert res.D_d_star_S == pytest.approx(res.D_d_star_snapshots, rel=0.05, abs=0.002)
 
 
 def test_surface_stresses_match_integral_balances(real_run):
@@ -149,3 +186,6 @@ def test_transport_json_round_trip(real_run, tmp_path):
     tj = json.loads((tmp_path / run.path.name / "transport.json").read_text())
     assert tj["Q_star"] == pytest.approx(res.Q_star, rel=1e-12)
     assert tj["z_r"] == pytest.approx(res.z_r)
+    assert tj["energy_balance_source"] == "timeseries"
+    assert tj["momentum_balance_source"] == "profiles_onthefly"
+    assert tj["balance_residual"] == pytest.approx(res.balance_residual, rel=1e-9)
