@@ -56,6 +56,31 @@ def _write_profiles_csv(prof, path: Path) -> None:
             w.writerow([f"{v:.8g}" for v in row])
 
 
+def _write_onthefly_csv(run, start, path: Path) -> bool:
+    """``profiles_onthefly.csv``: the window mean of run.h5 ``/profiles_onthefly`` (False when there is none)."""
+    from .onthefly import onthefly_profiles, select_rows
+    from .transport import analysis_window
+
+    rows = run.onthefly_rows()
+    if rows is None:
+        return False
+    t0, t1 = analysis_window(run, run.steady_start() if start is None else start)
+    if not select_rows(rows, t0, t1).size:
+        return False
+    f = onthefly_profiles(rows, t0, t1)
+    cols = {"z": f.z, "dz": f.dz, "phi": f.phi, "phi_slice": f.phi_slice, "vx": f.vel[:, 0], "vz": f.vel[:, 2],
+            "P_zz": f.P[:, 2, 2], "P_zx": f.P[:, 2, 0], "P_xx": f.P[:, 0, 0], "Pkin_zz": f.P_kin[:, 2, 2],
+            "Pkin_zx": f.P_kin[:, 2, 0], "Pcon_zz": f.P_con[:, 2, 2], "Pcon_zx": f.P_con[:, 2, 0],
+            "load_z": f.load[:, 2], "load_x": f.load[:, 0], "load_am_x": f.load_am[:, 0], "f_x": f.f[:, 0],
+            "f_z": f.f[:, 2], "contact_power": f.contact_power, "fluid_power": f.fluid_power, "count": f.count}
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(list(cols))
+        for row in np.column_stack(list(cols.values())):
+            w.writerow([f"{v:.8g}" for v in row])
+    return True
+
+
 def analyze_main(argv: list[str] | None = None) -> int:
     """``demcouple analyze RUN_DIR... --out DIR``: per-run transport.json + profiles.csv; with >= 3 runs of
     one (s, Ga) also fit.json, figures (PNG + CSV) and report.md."""
@@ -86,6 +111,7 @@ def analyze_main(argv: list[str] | None = None) -> int:
         d.mkdir(parents=True, exist_ok=True)
         (d / "transport.json").write_text(json.dumps(res.to_dict(), indent=2))
         _write_profiles_csv(prof, d / "profiles.csv")
+        _write_onthefly_csv(run, start, d / "profiles_onthefly.csv")
         results.append(res)
         profiles.append(prof)
         print(f"{name}: Q*={res.Q_star:.4g} M*={res.M_star:.4g} vx*={res.vx_star:.4g} z_r={res.z_r:.3f} "

@@ -189,3 +189,6 @@ def test_transport_json_round_trip(real_run, tmp_path):
     assert tj["energy_balance_source"] == "timeseries"
     assert tj["momentum_balance_source"] == "profiles_onthefly"
     assert tj["balance_residual"] == pytest.approx(res.balance_residual, rel=1e-9)
+    table = np.genfromtxt(tmp_path / run.path.name / "profiles_onthefly.csv", delimiter=",", names=True)
+    np.testing.assert_allclose(table["P_zx"], onthefly_profiles(run.onthefly_rows(), T_START).P[:, 2, 0],
+                               rtol=1e-7, atol=1e-12)
