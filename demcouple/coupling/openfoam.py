@@ -55,7 +55,7 @@ SOURCE_FREQUENCY = 1e-6     # [sqrt(g~/d)] coefficient c of the explicit-source 
 FACE_DIRECTION = "faceDir"   # surfaceScalarField +1: face viscosity from the owner cell (template 0.orig/)
 PICARD_STALL_BELOW = 1e-5  # [u*] a Picard change above this is never taken for a stall at a run's accuracy
 U_RELAXATION = {"duran": 0.9999, "smagorinsky": 0.999}
-U_RELAXATION_2D = 0.9        # x-z channel: advection and a real Uz (0.9999 ends in SIGFPE over a bump)
+U_RELAXATION_2D = 0.7        # x-z channel: advection and a real Uz (0.9 diverges with 0.44 d cells in a real bed, 0.9999 over a bump)
 
 # The one table of the case entries demcouple edits (file, key path, why). Everything else is the template's.
 EDITED_ENTRIES = (
