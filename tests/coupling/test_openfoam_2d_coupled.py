@@ -1,0 +1,68 @@
+"""Coupled x–z channel (OpenFOAM solve_2d + DEM): a bump bed of grains accelerates the flow over its crest.
+
+Scene: s = 2.65, Ga = 50, Θ = 0.2, a 40 d slab with a cos² bump 3 d high and 20 d wide (bed.py), 10 columns
+of 4 d, 2 time units (7 coupling calls). Expectation: at a fixed height above the local bed surface the flow
+over the crest is faster than over the flat part. Continuity over a bump of height h under a flow of depth
+H ≈ 15 d bounds the outer (inviscid) speed-up by H/(H − h) ≈ 1.25; near the bed the crest sits in faster fluid
+than the sheltered flat part (inner layer), so the ratio is larger there (the uncoupled solve_2d test
+measured 1.94 at 2 d above a 1.5 d bump). Asserted: ratio at 2 d above the bed > 1.1 (sign and a clear
+magnitude), < 2.5 (no runaway), and it decreases with height; plus exact momentum exchange.
+Measured: 1.535 at 2 d, 1.147 at 6 d above the local bed (~24 s on the 2-core machine).
+"""
+import numpy as np
+
+from openfoam_support import OPENFOAM_MARKS
+
+from demcouple.bed import prepare_bed
+from demcouple.simulation import Simulation, make_state
+
+pytestmark = OPENFOAM_MARKS
+NX = 10
+
+
+def surface_heights(z_faces, phi_xz, fraction=0.3):
+    """Highest cell centre with φ ≥ fraction per column [d] (the local bed surface)."""
+    zc = 0.5 * (z_faces[1:] + z_faces[:-1])
+    return np.array([zc[np.nonzero(p >= fraction)[0][-1]] for p in phi_xz])
+
+
+def test_bump_accelerates_the_coupled_flow_over_its_crest(make_scene, tmp_path):
+    scene = make_scene(domain={"length": 40.0, "bed_layers": 5.0, "height": 25.0},
+                       fluid={"backend": "openfoam", "coupling_interval": 300,
+                              "openfoam": {"dims": 2, "nx": NX, "n_cells": 60, "bed_profile": "bump",
+                                           "bump_height": 3.0, "bump_width": 20.0}})
+    bed, _, _ = prepare_bed(scene)
+    sim = Simulation(scene, make_state(scene, bed), tmp_path)
+    exchanged = []
+    apply = sim._apply_fluid_forces
+
+    def apply_and_check():
+        apply()
+        exchanged.append(float(np.sum(sim.fluid_force[:, 0])))
+
+    sim._apply_fluid_forces = apply_and_check
+    try:
+        sim.run(2.0)
+    finally:
+        sim.close()
+    ch = sim.channel_profile
+    assert ch.u.shape == (NX, sim.z_faces.size)
+    assert np.all(np.isfinite(ch.u)) and np.abs(ch.w).max() < 0.5 * np.abs(ch.u).max()
+    # momentum: the last interval's drag on the grains equals the column sources the fluid received
+    dz = np.diff(sim.z_faces)
+    n = sim.coupling_interval
+    grains = np.mean(exchanged[-n:])
+    fluid = float(np.sum(sim.last_drag_force_density * dz)) * sim.area
+    assert abs(fluid - grains) < 1e-9 * abs(grains)
+    surf = surface_heights(sim.z_faces, ch.phi)
+    crest = int(np.argmax(surf))
+    x = ch.x
+    flat = np.abs(x - 20.0) > 12.0
+    assert surf[crest] - surf[flat].mean() > 1.5  # the bump is still there
+    ratio = {}
+    for dz_above in (2.0, 6.0):
+        u = np.array([np.interp(s + dz_above, sim.z_faces, uu) for s, uu in zip(surf, ch.u)])
+        ratio[dz_above] = u[crest] / u[flat].mean()
+    print(f"crest speed-up at 2 d, 6 d above the local bed: {ratio[2.0]:.3f}, {ratio[6.0]:.3f}")
+    assert 1.1 < ratio[2.0] < 2.5, ratio
+    assert ratio[6.0] < ratio[2.0], ratio
