@@ -34,12 +34,13 @@ BED_CACHE = "/tmp/beds"  # settled beds are shared by all Theta (same domain, se
 
 
 def run_commands(out: Path, python: str, thetas=THETAS, length: float = DOMAIN_LENGTH,
-                 duration: float = DURATION, snapshot_every: float = SNAPSHOT_EVERY) -> list[list[str]]:
+                 duration: float = DURATION, snapshot_every: float = SNAPSHOT_EVERY,
+                 scene: str = SCENE) -> list[list[str]]:
     """``demcouple run`` command lines of the sweep."""
     exe = str(Path(python).with_name("demcouple"))
     cmds = []
     for th in thetas:
-        cmds.append([exe, "run", SCENE, "--out", str(out / f"theta_{th:g}"), "--set", f"physics.Theta={th:g}",
+        cmds.append([exe, "run", scene, "--out", str(out / f"theta_{th:g}"), "--set", f"physics.Theta={th:g}",
                      "--set", f"run.duration={duration:g}", "--set", f"domain.length={length:g}",
                      "--set", f"run.snapshot_interval={snapshot_every:g}", "--set", "run.vtk_interval=0",
                      "--set", f"run.bed_cache={BED_CACHE}"])
@@ -55,10 +56,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--thetas", type=float, nargs="+", default=list(THETAS), help="Shields numbers of the sweep")
     p.add_argument("--length", type=float, default=DOMAIN_LENGTH, help="domain length [d]")
     p.add_argument("--duration", type=float, default=DURATION, help="simulated time per run [sqrt(d/g~)]")
+    p.add_argument("--scene", default=SCENE, help="scene file of the sweep (default: the fluvial example)")
     p.add_argument("--snapshot-every", type=float, default=SNAPSHOT_EVERY, help="snapshot interval [sqrt(d/g~)]")
     args = p.parse_args(argv)
     # Simulation
-    runs = run_commands(args.out, sys.executable, args.thetas, args.length, args.duration, args.snapshot_every)
+    runs = run_commands(args.out, sys.executable, args.thetas, args.length, args.duration, args.snapshot_every,
+                        args.scene)
     cmds = [] if args.skip_runs else [c for c in runs
                                       if not (Path(c[c.index("--out") + 1]) / "summary.json").exists()]
     analyze = [sys.executable, "-c", "import sys; from postprocess.cli import analyze_main; "
