@@ -47,12 +47,20 @@ def sphere_slab_volume(z_center, radius, z_lo, z_hi):
 
 @jit
 def find_cell(faces, z):
-    """Index k of the cell faces[k] <= z < faces[k+1] (binary search, O(log n)); clamped to [0, n_cells − 1]."""
+    """Index k of the cell faces[k] <= z < faces[k+1]; clamped to [0, n_cells − 1].
+
+    O(1) where the grid is uniform with the first cell's width (the fine layer the bed and saltation live in:
+    the guess floor((z − faces[0])/Δz_0) is checked), binary search elsewhere (O(log n)). The guess matters:
+    a binary search over random heights mispredicts its branches, which made the deposit 3-7x slower.
+    """
     n = faces.shape[0] - 1
     if z < faces[1]:
         return 0
     if z >= faces[n - 1]:
         return n - 1
+    g = int((z - faces[0]) / (faces[1] - faces[0]))
+    if g < n and faces[g] <= z and z < faces[g + 1]:
+        return g
     lo = 1
     hi = n - 1  # invariant: faces[lo] <= z < faces[hi]
     while hi - lo > 1:

@@ -58,10 +58,15 @@ def test_slab_volume_closed_forms():
                             rel_tol=1e-9, abs_tol=1e-12)
 
 
-def test_find_cell_nonuniform():
-    faces = make_grid(50.0, 0.05, 2.0, 1.2)
+@pytest.mark.parametrize("grid", [(50.0, 0.05, 2.0, 1.2), (60.0, 0.1, 20.0, 1.1), (10.0, 0.25, 10.0, 1.0)])
+def test_find_cell_nonuniform(grid):
+    """O(1) guess in the uniform fine layer, binary search above: both agree with searchsorted, on faces too
+    (and on faces nudged by one ulp, where the guess's division can round the wrong way)."""
+    faces = make_grid(*grid)
     rng = np.random.default_rng(2)
-    for zz in np.concatenate([rng.uniform(-1, 51, 200), faces]):
+    probes = np.concatenate([rng.uniform(-1, grid[0] + 1, 2000), faces, np.nextafter(faces, np.inf),
+                             np.nextafter(faces, -np.inf)])
+    for zz in probes:
         k = find_cell(faces, zz)
         assert k == min(max(np.searchsorted(faces, zz, side="right") - 1, 0), len(faces) - 2)
 
