@@ -18,7 +18,7 @@ from demcouple.constants import KAPPA, STANDARD_GRAVITY
 from . import laws
 from .profiles import BinningRule
 from .reader import read_run
-from .transport import analyze_run
+from .transport import analyze_run_split, dissipation_split, with_split
 
 __all__ = ["analyze_main", "law_main"]
 
@@ -81,6 +81,19 @@ def _write_onthefly_csv(run, start, path: Path) -> bool:
     return True
 
 
+def _write_split_csv(split, res, path: Path) -> None:
+    """``dissipation_split.csv``: D^c-up*(z), D^c-down*(z) at the box edges of the profile that carries the split
+    (``res.dissipation_split_source``), starred, with the per-edge rescalings of Fig. 2."""
+    e, up, down = dissipation_split(split)
+    rs, m = math.sqrt(res.s), res.M_star
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["z", "z_minus_zc", "Dc_up_star", "Dc_down_star", "Dc_up_over_M2", "Dc_down_over_M", "source"])
+        for z, u, d in zip(e, up / rs, down / rs):
+            w.writerow([f"{z:.8g}", f"{z - res.z_c:.8g}", f"{u:.8g}", f"{d:.8g}", f"{u / m ** 2:.8g}" if m > 0 else "",
+                        f"{d / m:.8g}" if m > 0 else "", res.dissipation_split_source])
+
+
 def analyze_main(argv: list[str] | None = None) -> int:
     """``demcouple analyze RUN_DIR... --out DIR``: per-run transport.json + profiles.csv; with >= 3 runs of
     one (s, Ga) also fit.json, figures (PNG + CSV) and report.md."""
@@ -89,7 +102,7 @@ def analyze_main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     rule = BinningRule(mode=args.bins, dz=args.dz, phi_dense=args.phi_dense, min_count=args.min_count,
                        growth=args.growth)
-    results, profiles, names = [], [], []
+    results, profiles, splits, names = [], [], [], []
     for k, rd in enumerate(args.runs):
         try:
             run = read_run(rd)
@@ -101,8 +114,8 @@ def analyze_main(argv: list[str] | None = None) -> int:
             sf = run.summary.get("steady_from") if run.summary.get("steady", True) else None
             t0 = max(t0, float(sf)) if sf is not None else t0
         start = None if t0 is None else int(np.searchsorted(run.snapshot_t, t0))
-        prof, res = analyze_run(run, start=start, stride=args.stride, rule=rule, zc_offset=args.zc_offset or 0.0,
-                                zr_window=args.zr_window)
+        prof, res, split = analyze_run_split(run, start=start, stride=args.stride, rule=rule,
+                                             zc_offset=args.zc_offset or 0.0, zr_window=args.zr_window)
         name = Path(rd).resolve().name
         if name in names:
             name = f"{k:03d}_{name}"
@@ -112,43 +125,38 @@ def analyze_main(argv: list[str] | None = None) -> int:
         (d / "transport.json").write_text(json.dumps(res.to_dict(), indent=2))
         _write_profiles_csv(prof, d / "profiles.csv")
         _write_onthefly_csv(run, start, d / "profiles_onthefly.csv")
+        _write_split_csv(split, res, d / "dissipation_split.csv")
         results.append(res)
         profiles.append(prof)
+        splits.append(split)
         print(f"{name}: Q*={res.Q_star:.4g} M*={res.M_star:.4g} vx*={res.vx_star:.4g} z_r={res.z_r:.3f} "
-              f"balance residual={res.balance_residual:.3g}")
+              f"balance residual={res.balance_residual:.3g} split from {res.dissipation_split_source}")
     if len(results) < 3:
         return 0
     from .scaling import fit_scaling, write_fit_json
 
     try:
-        fit = fit_scaling(results, profiles)
+        fit = fit_scaling(results, splits)
     except ValueError as e:
         print(f"demcouple analyze: no scaling fit: {e}", file=sys.stderr)
         return 0
     if args.zc_offset is None:  # recompute the per-run z_c numbers with the collapse offset
-        import dataclasses
-
-        from .transport import dissipation_split, transport_layer_thickness
         new = []
-        for r, p, name in zip(results, profiles, names):
+        for r, sp, name in zip(results, splits, names):
             g = next((g for g in fit.groups if math.isclose(g.s, r.s) and math.isclose(g.Ga, r.Ga)), None)
             if g is None or not math.isfinite(g.zc_offset):
                 new.append(r)
                 continue
-            z_c = r.z_r + g.zc_offset
-            e, up, down = dissipation_split(p)
-            rs = math.sqrt(r.s)
-            r = dataclasses.replace(r, z_c=z_c, h_c=transport_layer_thickness(p, z_c),
-                                    D_c_up_star_zc=float(np.interp(z_c, e, up)) / rs,
-                                    D_c_down_star_zc=float(np.interp(z_c, e, down)) / rs)
+            r = with_split(r, sp, r.z_r + g.zc_offset)
             (out / name / "transport.json").write_text(json.dumps(r.to_dict(), indent=2))
+            _write_split_csv(sp, r, out / name / "dissipation_split.csv")
             new.append(r)
         results = new
     write_fit_json(fit, out / "fit.json")
     figures = []
     if not args.no_figures:
         from .plots import all_figures
-        figures = all_figures(results, profiles, fit, out)
+        figures = all_figures(results, splits, fit, out)
     from .report import write_report
     write_report(fit, results, out, figures)
     print(f"fit: c_M={fit.c_M.value:.3g} mu_b={fit.mu_b.value:.3g} Theta_t={fit.Theta_t.value:.4g} "

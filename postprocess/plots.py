@@ -93,32 +93,50 @@ def fig1(results, fit, out_dir: Path) -> Path:
 
 
 def fig2(results, profiles, fit, out_dir: Path) -> Path:
-    """D^c-up*/M*^2 versus (z - z_c)/h_c and D^c-down*/M* versus z - z_c, per run (z_c from the collapse)."""
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(8, 4))
+    """D^c-up*/M*^2 versus (z - z_c)/h_c and D^c-down*/M* versus z - z_c, per run (z_c from the collapse);
+    one row of panels per (s, Ga), as the paper's (a) fluvial and (b) aeolian rows.
+
+    ``profiles``: per run the profile that carries the split (``transport.analyze_run_split``: the on-the-fly
+    profiles where run.h5 has them, else the snapshot profiles; ``r.dissipation_split_source`` names it and the
+    CSV's ``source`` column repeats it; snapshot lines are dashed).
+    """
+    keys = []
+    for r in results:
+        k = (r.s, r.Ga)
+        if not any(math.isclose(k[0], a, rel_tol=1e-9) and math.isclose(k[1], b, rel_tol=1e-9) for a, b in keys):
+            keys.append(k)
+    fig, axes = plt.subplots(len(keys), 2, figsize=(8, 4 * len(keys)), squeeze=False)
     rows = []
-    for r, p in zip(results, profiles):
-        g = _group_of(r, fit)
-        off = g.zc_offset if g is not None and math.isfinite(g.zc_offset) else 0.0
-        z_c = r.z_r + off
-        e, d_up, d_down = dissipation_split(p)
-        rs = math.sqrt(r.s)
-        h_c = transport_layer_thickness(p, z_c)
-        up, down = d_up / rs / r.M_star ** 2, d_down / rs / r.M_star
-        sel = (e > z_c - 5) & (e < z_c + 20 * max(h_c, 0.1))
-        lab = f"s={r.s:g}, Ga={r.Ga:g}, Θ={r.Theta:g}"
-        a1.plot(up[sel], (e[sel] - z_c) / h_c, label=lab)
-        a2.plot(down[sel], e[sel] - z_c, label=lab)
-        rows += [(r.s, r.Ga, r.Theta, z, z - z_c, (z - z_c) / h_c, u, d) for z, u, d in
-                 zip(e[sel], up[sel], down[sel])]
-    a1.set_xlabel("D^c↑* / M*²")
-    a1.set_ylabel("(z - z_c) / h_c")
-    a2.set_xlabel("D^c↓* / M*")
-    a2.set_ylabel("(z - z_c) / d")
-    for a in (a1, a2):
-        a.axhline(0, color="0.7", lw=0.8)
-    a1.legend(fontsize=6)
+    for row, key in enumerate(keys):
+        a1, a2 = axes[row]
+        for r, p in zip(results, profiles):
+            if not (math.isclose(r.s, key[0], rel_tol=1e-9) and math.isclose(r.Ga, key[1], rel_tol=1e-9)):
+                continue
+            g = _group_of(r, fit)
+            off = g.zc_offset if g is not None and math.isfinite(g.zc_offset) else 0.0
+            z_c = r.z_r + off
+            e, d_up, d_down = dissipation_split(p)
+            rs = math.sqrt(r.s)
+            h_c = transport_layer_thickness(p, z_c)
+            up, down = d_up / rs / r.M_star ** 2, d_down / rs / r.M_star
+            sel = (e > z_c - 5) & (e < z_c + 20 * max(h_c, 0.1))
+            src = getattr(r, "dissipation_split_source", "snapshots")
+            ls = "--" if src == "snapshots" else "-"
+            lab = f"Θ={r.Theta:g}" + (" (snapshots)" if src == "snapshots" else "")
+            a1.plot(up[sel], (e[sel] - z_c) / h_c, ls, label=lab)
+            a2.plot(down[sel], e[sel] - z_c, ls, label=lab)
+            rows += [(r.s, r.Ga, r.Theta, z, z - z_c, (z - z_c) / h_c, u, d, src) for z, u, d in
+                     zip(e[sel], up[sel], down[sel])]
+        a1.set_xlabel("D^c↑* / M*²")
+        a1.set_ylabel("(z - z_c) / h_c")
+        a2.set_xlabel("D^c↓* / M*")
+        a2.set_ylabel("(z - z_c) / d")
+        for a in (a1, a2):
+            a.axhline(0, color="0.7", lw=0.8)
+            a.set_title(f"s={key[0]:g}, Ga={key[1]:g}", fontsize=9)
+        a1.legend(fontsize=6)
     _write_csv(out_dir / "fig2.csv", ["s", "Ga", "Theta", "z", "z_minus_zc", "zeta_over_hc", "Dc_up_over_M2",
-                                      "Dc_down_over_M"], rows)
+                                      "Dc_down_over_M", "source"], rows)
     return _save(fig, out_dir, "fig2")
 
 

@@ -67,7 +67,24 @@ def write_report(fit: ScalingFit, results: Sequence, out_dir: Path, figures: Seq
                  f"{_num(getattr(r, 'momentum_residual_zx', math.nan), '.3f')}, "
                  f"{_num(getattr(r, 'momentum_residual_zz', math.nan), '.3f')} "
                  f"({_SOURCE.get(getattr(r, 'momentum_balance_source', ''), 'snapshots')}) |")
-    L += ["", "D from / momentum residual from: *every step* / *on the fly* = sums over the DEM steps of the run "
+    L += ["", "## Contact dissipation split at z_c (Fig. 2)", "",
+          "| s | Ga | Θ | z_r | z_r (on-the-fly profiles) | z_c | h_c | D^c↑*(z_c) | D^c↓*(z_c) | D^c↑*/M*² | "
+          "D^c↓*/M* | ∫ split / D^c* − 1 | split from |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in sorted(results, key=lambda r: (r.s, r.Ga, r.Theta)):
+        m = r.M_star
+        tot = getattr(r, "D_c_star_split", math.nan)
+        rel = tot / r.D_c_star - 1 if r.D_c_star and tot is not None and math.isfinite(tot) else math.nan
+        L.append(f"| {r.s:g} | {r.Ga:g} | {r.Theta:g} | {_num(r.z_r)} | {_num(getattr(r, 'z_r_onthefly', math.nan))} "
+                 f"| {_num(r.z_c)} | {_num(r.h_c)} | {_num(r.D_c_up_star_zc)} | {_num(r.D_c_down_star_zc)} | "
+                 f"{_num(r.D_c_up_star_zc / m ** 2 if m > 0 else math.nan)} | "
+                 f"{_num(r.D_c_down_star_zc / m if m > 0 else math.nan)} | {_num(rel, '+.2%')} | "
+                 f"{_SOURCE.get(getattr(r, 'dissipation_split_source', ''), 'snapshots')} |")
+    L += ["", "D^c↑(z) = (1/Δ)⟨Σ_{z^i ≥ z} F^ci_(x v_z)⟩ (binary collisions above z_c, b_c M*²), D^c↓ = D^c − D^c↑ "
+          "(bed contacts below z_c, a_c M*), h_c = ∫_{z_c} φ z dz / ∫_{z_c} φ dz − z_c; z_c = z_r + the group's "
+          "collapse offset. *split from*: *on the fly* = the box sums of run.h5 `/profiles_onthefly` (every "
+          "`every`-th DEM step), *snapshots* = the snapshot profiles (older run.h5 files). ∫ split / D^c* − 1: "
+          "the split's total D^c↑*(0) against D^c* of the 'D from' source.", ""]
+    L += ["D from / momentum residual from: *every step* / *on the fly* = sums over the DEM steps of the run "
           "(`/timeseries` D_c_star, D_d_star; `/profiles_onthefly`), *snapshots* = the sparse snapshots (older "
           "run.h5 files; collision terms sampled too sparsely to decide 5 % / 3 %).", "",
           "Notes: " + " ".join(fit.notes), ""]

@@ -13,11 +13,13 @@ from typing import Callable, Iterable
 
 import numpy as np
 
+from demcouple.bed_surface import ZR_WINDOW, reference_height
+
 from .profiles import BinningRule, Profiles, ProfileAccumulator, make_edges
 
-__all__ = ["TransportResult", "bed_elevation", "dissipation_split", "transport_layer_thickness",
+__all__ = ["TransportResult", "bed_elevation", "dissipation_split", "split_at", "transport_layer_thickness",
            "momentum_balance", "momentum_balance_residual", "block_sem", "analyze_samples", "analyze_run",
-           "every_step_energy_balance", "analysis_window", "glued_layer_top"]
+           "analyze_run_split", "every_step_energy_balance", "analysis_window", "glued_layer_top", "with_split"]
 
 
 @dataclass(frozen=True)
@@ -40,7 +42,12 @@ class TransportResult:
     window, with ``balance_Q_star`` = the mean Q* of those rows), else "snapshots" (the particle sums of the
     snapshots, always kept in ``D_c_star_snapshots``, ``D_d_star_snapshots``). ``momentum_balance_source``:
     "profiles_onthefly" when run.h5 has ``/profiles_onthefly`` rows covering the window (the momentum residuals
-    then come from them, ``onthefly.py``), else "snapshots".
+    then come from them, ``onthefly.py``), else "snapshots". ``dissipation_split_source``: the same for the
+    contact dissipation split D^c-up/down(z) and the phi profile, hence for ``D_c_up_star_zc``,
+    ``D_c_down_star_zc`` and ``h_c`` (z_c = z_r + offset is a height; z_r and M always come from the snapshots,
+    so that runs with and without on-the-fly rows share one rule); ``D_c_star_split`` = D^c-up*(0), the
+    integral of the split's profile (equals ``D_c_star`` up to sampling: every ``every``-th step against every
+    step); ``z_r_onthefly``: the z_r rule applied to the on-the-fly profiles (a check of z_r; nan without them).
     """
 
     s: float
@@ -82,6 +89,9 @@ class TransportResult:
     balance_Q_star: float = float("nan")
     energy_balance_source: str = "snapshots"
     momentum_balance_source: str = "snapshots"
+    dissipation_split_source: str = "snapshots"
+    D_c_star_split: float = float("nan")
+    z_r_onthefly: float = float("nan")
 
     def to_dict(self) -> dict:
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
@@ -97,64 +107,39 @@ def block_sem(x: np.ndarray, n_blocks: int = 10) -> float:
     return float(blocks.std(ddof=1) / math.sqrt(nb))
 
 
-ZR_WINDOW = 0.25  # [d] half-width of the local line fit that gives d<v_x>/dz for z_r
-
-
 def bed_elevation(prof: Profiles, window: float = ZR_WINDOW) -> float:
-    """z_r: the height of the maximum of P_zz d<v_x>/dz (supplement, "Bed surface elevation") [d].
-
-    Stated rule: d<v_x>/dz at each non-empty box centre is the slope of a mass-weighted (phi dz) least-squares
-    line through the <v_x> of the boxes whose centres lie within +-``window`` of it (centred differences of the
-    neighbouring non-empty boxes where the window holds fewer than 3 boxes, or for ``window`` <= 0: the raw
-    estimate, whose box-scale noise makes the argmax jump between layers by ~0.5 d at 300 snapshots); z_r is the
-    vertex of the parabola through the largest product and its two neighbours when these are the adjacent
-    boxes (clipped to them), else the centre of the box with the largest product.
-    """
-    ok = prof.count > 0
-    z, vx, pzz = prof.z[ok], prof.vel[ok, 0], prof.P[ok, 2, 2]
-    w = (prof.phi * prof.dz)[ok]
-    if z.size < 3:
-        return float("nan")
-    grad = np.gradient(vx, z)
-    if window > 0:
-        for k in range(z.size):
-            sel = np.abs(z - z[k]) <= window + 1e-9
-            if sel.sum() < 3:
-                continue  # too few boxes in the window: keep the centred difference
-            ww, zz, vv = w[sel], z[sel], vx[sel]
-            zm = np.sum(ww * zz) / np.sum(ww)
-            vm = np.sum(ww * vv) / np.sum(ww)
-            den = np.sum(ww * (zz - zm) ** 2)
-            grad[k] = np.sum(ww * (zz - zm) * (vv - vm)) / den if den > 0 else np.nan
-    prod = pzz * grad
-    k = int(np.nanargmax(prod))
-    adjacent = 0 < k < z.size - 1 and z[k + 1] - z[k - 1] <= (prof.dz[ok][k - 1] + 2 * prof.dz[ok][k]
-                                                               + prof.dz[ok][k + 1]) / 2 + 1e-9
-    if adjacent and np.all(np.isfinite(prod[k - 1:k + 2])):
-        (x0, x1, x2), (y0, y1, y2) = z[k - 1:k + 2], prod[k - 1:k + 2]
-        den = (x0 - x1) * (x0 - x2) * (x1 - x2)
-        a = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / den
-        b = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / den
-        if a < 0:
-            return float(np.clip(-b / (2 * a), x0, x2))
-    return float(z[k])
+    """z_r: the height of the maximum of P_zz d<v_x>/dz (rule: ``demcouple.bed_surface.reference_height``) [d]."""
+    return reference_height(prof.z, prof.dz, prof.phi, prof.vel[:, 0], prof.P[:, 2, 2], prof.count > 0, window)
 
 
-def dissipation_split(prof: Profiles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def dissipation_split(prof) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """D^c-up(z) and D^c-down(z) at the box edges (unstarred) [rho_p g~^1.5 d^1.5].
 
-    D^c-up(z) = (1/Delta)<sum_{z^i >= z} F^ci_(x v_z)>, D^c-down(z) = D^c - D^c-up(z) (paper, Fig. 2).
+    D^c-up(z) = (1/Delta)<sum_{z^i >= z} F^ci_(x v_z)>, D^c-down(z) = (1/Delta)<sum_{z^i < z} F^ci_(x v_z)>
+    = D^c - D^c-up(z) (paper, text before Eq. 3 and Fig. 2), from the box densities ``prof.contact_power``
+    (grain centres in the box, per unit volume) of ``profiles.Profiles`` (snapshots) or
+    ``onthefly.OnTheFlyProfiles`` (run.h5 ``/profiles_onthefly``). Exact at the box edges; between edges the
+    centres are taken as uniform in the box (linear interpolation, ``split_at``). Physics (Eq. 3): above z_c
+    binary collisions, D^c-up*(z_c) = b_c M*^2; below, bed contacts, D^c-down*(z_c) = a_c M* (the paper's
+    defining sentence swaps the letters).
 
     Returns
     -------
     edges : (n+1,), d_up : (n+1,), d_down : (n+1,)
     """
-    per_box = prof.contact_power * prof.dz
+    per_box = np.asarray(prof.contact_power, float) * np.asarray(prof.dz, float)
     d_up = np.concatenate([np.cumsum(per_box[::-1])[::-1], [0.0]])
-    return prof.edges, d_up, d_up[0] - d_up
+    return np.asarray(prof.edges, float), d_up, d_up[0] - d_up
 
 
-def transport_layer_thickness(prof: Profiles, z_c: float) -> float:
+def split_at(prof, z: float, s: float) -> tuple[float, float]:
+    """(D^c-up*(z), D^c-down*(z)) [starred: / sqrt(s) in internal units] of ``dissipation_split(prof)``."""
+    e, up, down = dissipation_split(prof)
+    rs = math.sqrt(s)
+    return float(np.interp(z, e, up)) / rs, float(np.interp(z, e, down)) / rs
+
+
+def transport_layer_thickness(prof, z_c: float) -> float:
     """h_c = int_{z_c} phi z dz / int_{z_c} phi dz - z_c (paper, caption of Fig. 2) [d]; box-wise, the box
     holding z_c contributes its part above z_c with phi uniform in the box."""
     lo = np.maximum(prof.edges[:-1], z_c)
@@ -200,10 +185,6 @@ def momentum_balance_residual(prof: Profiles, z_min: float = -np.inf) -> tuple[n
     scale = np.abs(P).max(axis=0) if z.size else np.full(3, np.nan)
     with np.errstate(invalid="ignore", divide="ignore"):
         return z, (P - load) / scale, scale
-
-
-def _interp_edges(edges: np.ndarray, values: np.ndarray, z: float) -> float:
-    return float(np.interp(z, edges, values))
 
 
 def analyze_samples(samples: Callable[[], Iterable], mass, radius, area: float, s: float, Ga: float = float("nan"),
@@ -281,7 +262,7 @@ def analyze_samples(samples: Callable[[], Iterable], mass, radius, area: float, 
     Pzz = np.interp(z_r, prof.z, prof.P[:, 2, 2])
     mu_b = float(-Pzx / Pzz) if Pzz != 0 else float("nan")
     z_c = z_r + zc_offset
-    e, d_up, d_down = dissipation_split(prof)
+    d_up_zc, d_down_zc = split_at(prof, z_c, s)
     fixed_arr = np.zeros(mass.size, bool) if fixed is None else np.asarray(fixed, bool)
     z_min = glued_layer_top(radius, fixed_arr)
     _, mres, _ = momentum_balance_residual(prof, z_min)
@@ -294,8 +275,8 @@ def analyze_samples(samples: Callable[[], Iterable], mass, radius, area: float, 
         D_d_star_err=block_sem(Dd_t, n_blocks) / rs, D_c_star_S=Dc_S / rs, D_d_star_S=Dd_S / rs,
         balance_residual=residual, balance_residual_err=float(residual_err), mu_b=mu_b, z_c=float(z_c),
         D_c_star_snapshots=float(Dc / rs), D_d_star_snapshots=float(Dd / rs), balance_Q_star=float(Q / rs),
-        h_c=transport_layer_thickness(prof, z_c), D_c_up_star_zc=_interp_edges(e, d_up, z_c) / rs,
-        D_c_down_star_zc=_interp_edges(e, d_down, z_c) / rs, P_zz_zr=float(Pzz), P_zx_zr=float(Pzx),
+        h_c=transport_layer_thickness(prof, z_c), D_c_up_star_zc=d_up_zc, D_c_down_star_zc=d_down_zc,
+        D_c_star_split=float(dissipation_split(prof)[1][0]) / rs, P_zz_zr=float(Pzz), P_zx_zr=float(Pzx),
         momentum_residual_zz=float(np.nanmax(mres[:, 2])) if mres.size else float("nan"),
         momentum_residual_zx=float(np.nanmax(mres[:, 0])) if mres.size else float("nan"))
     return prof, result
@@ -304,7 +285,19 @@ def analyze_samples(samples: Callable[[], Iterable], mass, radius, area: float, 
 def analyze_run(run, start: int | None = None, stop: int | None = None, stride: int = 1,
                 rule: BinningRule = BinningRule(), zc_offset: float = 0.0,
                 zr_window: float = ZR_WINDOW) -> tuple[Profiles, TransportResult]:
-    """``analyze_samples`` on a ``reader.RunData`` (snapshots from ``run.steady_start()`` unless ``start``)."""
+    """``analyze_samples`` on a ``reader.RunData`` (snapshots from ``run.steady_start()`` unless ``start``),
+    with the every-step data of run.h5 where it has them (``analyze_run_split``)."""
+    prof, res, _ = analyze_run_split(run, start, stop, stride, rule, zc_offset, zr_window)
+    return prof, res
+
+
+def analyze_run_split(run, start: int | None = None, stop: int | None = None, stride: int = 1,
+                      rule: BinningRule = BinningRule(), zc_offset: float = 0.0,
+                      zr_window: float = ZR_WINDOW):
+    """``analyze_run`` plus the profile that carries the dissipation split: (Profiles, TransportResult, split),
+    split = the window mean of ``/profiles_onthefly`` (``onthefly.OnTheFlyProfiles``) when run.h5 has rows in
+    the window, else the snapshot ``Profiles`` (``res.dissipation_split_source`` says which). Pass the third
+    item to ``scaling.fit_scaling`` and ``plots.fig2``."""
     first = run.steady_start() if start is None else start
 
     def samples():
@@ -327,6 +320,7 @@ def analyze_run(run, start: int | None = None, stop: int | None = None, stride: 
     if eq2 is not None:
         res = dataclasses.replace(res, **eq2)
     rows = run.onthefly_rows()
+    split = prof
     if rows is not None:
         from .onthefly import onthefly_profiles, select_rows
 
@@ -338,7 +332,23 @@ def analyze_run(run, start: int | None = None, stop: int | None = None, stride: 
                 res, momentum_balance_source="profiles_onthefly",
                 momentum_residual_zz=float(np.nanmax(mres[:, 2])) if mres.size else float("nan"),
                 momentum_residual_zx=float(np.nanmax(mres[:, 0])) if mres.size else float("nan"))
-    return prof, res
+            res = with_split(res, fly, res.z_c, "profiles_onthefly")
+            res = dataclasses.replace(res, z_r_onthefly=bed_elevation(fly, zr_window))
+            split = fly
+    return prof, res, split
+
+
+def with_split(res: TransportResult, split, z_c: float, source: str | None = None) -> TransportResult:
+    """``res`` with z_c and the numbers at z_c (h_c, D^c-up*(z_c), D^c-down*(z_c), D_c_star_split) taken from
+    the profile ``split`` (``Profiles`` or ``OnTheFlyProfiles``); ``source`` names it (unchanged when None)."""
+    import dataclasses
+
+    up, down = split_at(split, z_c, res.s)
+    kw = dict(z_c=float(z_c), h_c=transport_layer_thickness(split, z_c), D_c_up_star_zc=up, D_c_down_star_zc=down,
+              D_c_star_split=float(dissipation_split(split)[1][0]) / math.sqrt(res.s))
+    if source is not None:
+        kw["dissipation_split_source"] = source
+    return dataclasses.replace(res, **kw)
 
 
 def glued_layer_top(radius, fixed) -> float:

@@ -82,8 +82,9 @@ def _balance(run, start, form, z_min, n_blocks=N_BLOCKS):
 def test_run_is_steady_and_transporting(real_run):
     run, start, prof, res = real_run
     assert run.n_snapshots - start >= 300
-    # loose on purpose: the transport at this scene moved from Q* = 0.17 (bcdbb6a) to 0.02-0.05 (35e0606, 2760270);
-    # these tests check the analysis, docs/results/README.md the physics
+    # loose on purpose: the transport at this scene has moved with the simulation (Q* = 0.17 at bcdbb6a, 0.02-0.05
+    # at 35e0606 and 2760270, since reverted; the current code gives Q* ~ 0.18); these tests check the analysis,
+    # docs/results/README.md the physics
     assert res.M_star > 0.01 and res.Q_star > 0.005
     assert 0.1 < res.vx_star < 3.0
     # z_r lies at the top of the dense bed (phi drops below 0.1 within ~1 d above it)
