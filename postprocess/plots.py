@@ -92,6 +92,9 @@ def fig1(results, fit, out_dir: Path) -> Path:
     return _save(fig, out_dir, "fig1")
 
 
+FIG2_BELOW_HC, FIG2_ABOVE_HC, FIG2_HALF_D = 1.0, 8.0, 3.0  # plotted ranges of Fig. 2: (z - z_c)/h_c, |z - z_c|/d
+
+
 def fig2(results, profiles, fit, out_dir: Path) -> Path:
     """D^c-up*/M*^2 versus (z - z_c)/h_c and D^c-down*/M* versus z - z_c, per run (z_c from the collapse);
     one row of panels per (s, Ga), as the paper's (a) fluvial and (b) aeolian rows.
@@ -119,12 +122,14 @@ def fig2(results, profiles, fit, out_dir: Path) -> Path:
             rs = math.sqrt(r.s)
             h_c = transport_layer_thickness(p, z_c)
             up, down = d_up / rs / r.M_star ** 2, d_down / rs / r.M_star
-            sel = (e > z_c - 5) & (e < z_c + 20 * max(h_c, 0.1))
+            sel = (e > z_c - 5) & (e < z_c + 20 * max(h_c, 0.1))  # written to the CSV
+            s1 = (e >= z_c - FIG2_BELOW_HC * h_c) & (e <= z_c + FIG2_ABOVE_HC * h_c)  # plotted (paper's ranges)
+            s2 = np.abs(e - z_c) <= FIG2_HALF_D
             src = getattr(r, "dissipation_split_source", "snapshots")
             ls = "--" if src == "snapshots" else "-"
             lab = f"Θ={r.Theta:g}" + (" (snapshots)" if src == "snapshots" else "")
-            a1.plot(up[sel], (e[sel] - z_c) / h_c, ls, label=lab)
-            a2.plot(down[sel], e[sel] - z_c, ls, label=lab)
+            a1.plot(up[s1], (e[s1] - z_c) / h_c, ls, label=lab)
+            a2.plot(down[s2], e[s2] - z_c, ls, label=lab)
             rows += [(r.s, r.Ga, r.Theta, z, z - z_c, (z - z_c) / h_c, u, d, src) for z, u, d in
                      zip(e[sel], up[sel], down[sel])]
         a1.set_xlabel("D^c↑* / M*²")
