@@ -13,6 +13,7 @@ import numpy as np
 from demcouple import __version__
 from demcouple.coupling.averaging import (deposit_to_cells, deposit_to_columns, interpolate_velocity,
                                           interpolate_velocity_xz)
+from demcouple.bed_surface import load_above, reference_height
 from demcouple.coupling.backends import FluidProfile, make_fluid_backend
 from demcouple.coupling.fluid_forces import apply_drag
 from demcouple.diagnostics import symmetric_power_sums
@@ -424,6 +425,7 @@ class Simulation:
                "fluid_backend": self.scene.fluid.backend, "stop_reason": stop_reason,
                "bed_surface_criterion": "provisional: z_bed = highest fluid-cell top with phi >= 0.5 max(phi); "
                                         "M counts mobile grains whose centre is above z_bed",
+               "z_r": float("nan"),
                "wall_seconds": self.wall_seconds(), "dem_seconds": self.dem_seconds,
                "fluid_seconds": self.fluid_seconds, "coupling_seconds": self.coupling_seconds,
                "code_version": __version__,
@@ -440,6 +442,7 @@ class Simulation:
                 out[key], out[key + "_err"] = float(x.mean()), float(x.std() / math.sqrt(x.size))
             else:
                 out[key], out[key + "_err"] = float("nan"), float("nan")
+        self._bed_surface_from_profiles(out, t_from)
         half_q = 0.5 * out["Q_star"]
         # paper Eq. (2) (slope 0): 1/2 Q* = D^c* + D^d*, from every-step sums (diagnostics.py)
         out["energy_balance_residual"] = ((half_q - out["D_c_star"] - out["D_d_star"]) / half_q
@@ -451,6 +454,38 @@ class Simulation:
         else:
             out["vx_star_err"] = float("nan")
         return out
+
+    def _bed_surface_from_profiles(self, out: dict, t_from: float) -> None:
+        """Replace the provisional M* of ``out`` by the paper's: M* = ∫_{z_r}^top φ dz with z_r the maximum of
+        P_zz d<v_x>/dz (bed_surface.py) of the on-the-fly profiles (profile_sums.py) averaged over the rows from
+        ``t_from``; M*(t) per row gives the block error. Keeps ``M_star_provisional``. No-op without rows."""
+        names = ("count", "phi", "rho_phi_vx", "rho_phi_vz", "rho_phi_vzvz", "P_con_zz")
+        rows = self.writer.profile_rows(names) if self.writer is not None else None
+        if rows is None:
+            return
+        sel = np.nonzero(rows["t_start"] >= t_from - 1e-9)[0]
+        if sel.size < 4:
+            return
+        w = rows["n_samples"][sel].astype(float)
+        mean = {k: w @ rows[k][sel] / w.sum() for k in names}
+        edges = rows["edges"]
+        phi = mean["phi"]  # rho_p phi (rho_p = 1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            vx = np.where(phi > 0, mean["rho_phi_vx"] / phi, 0.0)
+            vz = np.where(phi > 0, mean["rho_phi_vz"] / phi, 0.0)
+        p_zz = mean["P_con_zz"] + mean["rho_phi_vzvz"] - phi * vz * vz  # contact + kinetic (fluctuations)
+        z_r = reference_height(0.5 * (edges[1:] + edges[:-1]), np.diff(edges), phi, vx, p_zz, mean["count"] > 0)
+        if not math.isfinite(z_r):
+            return
+        load = load_above(edges, rows["phi"][sel], z_r)
+        out["M_star_provisional"], out["M_star_provisional_err"] = out["M_star"], out["M_star_err"]
+        ba = block_average(load) if load.size >= 16 else None
+        out["M_star"] = float(w @ load / w.sum())
+        out["M_star_err"] = float(ba.std_error) if ba is not None else float(load.std() / math.sqrt(load.size))
+        out["z_r"] = z_r
+        out["bed_surface_criterion"] = ("z_r = height of the maximum of P_zz d<v_x>/dz (paper, supplement) of the "
+                                        f"on-the-fly profiles over t >= {t_from:.4g}; M* = integral of phi above "
+                                        "z_r; M_star_provisional: grains above the provisional z_bed (time series)")
 
     def write_summary(self, stop_reason: str | None = None) -> dict:
         out = self.summary(stop_reason)

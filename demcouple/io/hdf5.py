@@ -240,6 +240,17 @@ class RunFileWriter:
         self._append(g["t"], [row["t"]])  # last: a row counts once its time is written
         self.file.flush()
 
+    def profile_rows(self, names) -> dict[str, np.ndarray] | None:
+        """The ``/profiles_onthefly`` rows written so far: {"edges", "t", "t_start", "n_samples", *names}, or None
+        when the run has no such group (read back from the open file, so resumed runs see their earlier rows)."""
+        if PROFILE_GROUP not in self.file:
+            return None
+        g = self.file[PROFILE_GROUP]
+        n = g["t"].shape[0]
+        out = {name: g[name][:n] for name in ("t", "t_start", "n_samples", *names)}
+        out["edges"] = g["edges"][:]
+        return out
+
     def close(self) -> None:
         if self.file.id.valid:
             self.file.flush()

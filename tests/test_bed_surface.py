@@ -1,0 +1,68 @@
+"""z_r and M* (demcouple/bed_surface.py): closed forms, and the simulation's summary against `postprocess`."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from demcouple.bed_surface import load_above, reference_height
+
+
+def test_reference_height_finds_the_maximum_of_pzz_dvx_dz():
+    """P_zz = exp(-z/2) (hydrostatic-like decay) and <v_x> = V ln(1 + exp((z - z0)/w)) w (a softplus, so
+    d<v_x>/dz = V σ((z - z0)/w)): the product V exp(-z/2) σ(.) has its maximum where
+    d/dz [ -z/2 + ln σ ] = 0, i.e. 1 - σ = w/2, z* = z0 + w ln((1 - w/2)/(w/2)); boxes of 0.05."""
+    edges = np.arange(0.0, 12.0 + 1e-9, 0.05)
+    z, dz = 0.5 * (edges[1:] + edges[:-1]), np.diff(edges)
+    z0, w, V = 6.0, 0.8, 3.0
+    vx = V * w * np.log1p(np.exp((z - z0) / w))
+    pzz = np.exp(-z / 2.0)
+    zstar = z0 + w * math.log((1 - w / 2) / (w / 2))
+    got = reference_height(z, dz, np.full(z.size, 0.5), vx, pzz, np.ones(z.size, bool))
+    assert got == pytest.approx(zstar, abs=0.01)
+    # empty boxes are skipped, not read as zero velocity: same answer as the occupied boxes alone
+    occ = np.ones(z.size, bool)
+    occ[::7] = False
+    phi = np.full(z.size, 0.5)
+    holes = reference_height(z, dz, phi, np.where(occ, vx, 0.0), np.where(occ, pzz, 0.0), occ)
+    alone = reference_height(z[occ], dz[occ], phi[occ], vx[occ], pzz[occ], np.ones(occ.sum(), bool))
+    assert holes == alone
+    # (this peak is broad: P_zz dv/dz is within 0.2 % over z* +- 0.1 d, so the holes' 1-2 % gradient errors
+    # move z_r by up to 0.1 d; measured 6.225 against 6.324)
+    assert abs(holes - zstar) < 0.15
+
+
+def test_load_above_integrates_phi_above_z_r():
+    edges = np.array([0.0, 0.5, 1.0, 2.0, 4.0])
+    phi = np.array([[0.6, 0.5, 0.2, 0.05], [0.6, 0.4, 0.1, 0.0]])
+    # z_r = 0.75: half of box 1, all of boxes 2 and 3
+    expect = 0.25 * phi[:, 1] + 1.0 * phi[:, 2] + 2.0 * phi[:, 3]
+    np.testing.assert_allclose(load_above(edges, phi, 0.75), expect, rtol=1e-14)
+    assert load_above(edges, phi[0], 5.0) == 0.0
+    assert load_above(edges, phi[0], -1.0) == pytest.approx(np.sum(phi[0] * np.diff(edges)))
+
+
+def test_summary_M_star_is_the_z_r_load_of_postprocess(tmp_path):
+    """A short steady fluvial run: summary.json's M* (z_r from the on-the-fly profiles) equals `demcouple
+    analyze`'s M* (z_r from the snapshots, grains centred above it) within 3 combined standard errors, and
+    both z_r within one 0.05 d box; the provisional M* (fluid-cell rule) differs (measured 0.211 vs 0.140)."""
+    import subprocess
+    import sys
+
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "demcouple", "run", "examples/fluvial.toml", "--out", str(run), "--quiet",
+           "--set", "domain.length=20", "--set", "run.duration=60", "--set", f"run.bed_cache={tmp_path / 'beds'}",
+           "--set", "run.vtk_interval=0", "--set", "run.snapshot_interval=0.2"]
+    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    assert subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=600).returncode == 0
+    summary = json.loads((run / "summary.json").read_text())
+    from postprocess.reader import read_run
+    from postprocess.transport import analyze_run
+
+    data = read_run(run)
+    first = int(np.searchsorted(data.snapshot_t, summary["steady_from"]))
+    _, res = analyze_run(data, start=first)
+    err = math.hypot(summary["M_star_err"], res.M_star_err)
+    assert abs(summary["M_star"] - res.M_star) < 3 * err
+    assert abs(summary["z_r"] - res.z_r) < 0.05
+    assert "M_star_provisional" in summary
