@@ -43,6 +43,9 @@ def _analyze_parser() -> argparse.ArgumentParser:
                    help="z_c - z_r [d] (default: from the collapse across runs, else 0)")
     p.add_argument("--zr-window", type=float, default=0.25,
                    help="half-width of the local line fit for d<v_x>/dz in the z_r rule [d] (0: centred differences)")
+    p.add_argument("--min-q-star", type=float, default=1e-4,
+                   help="runs with Q* below this are analysed but left out of the scaling fits and figures "
+                        "(no transport: z_r and M* are not defined by a moving layer)")
     p.add_argument("--no-figures", action="store_true")
     return p
 
@@ -131,6 +134,11 @@ def analyze_main(argv: list[str] | None = None) -> int:
         splits.append(split)
         print(f"{name}: Q*={res.Q_star:.4g} M*={res.M_star:.4g} vx*={res.vx_star:.4g} z_r={res.z_r:.3f} "
               f"balance residual={res.balance_residual:.3g} split from {res.dissipation_split_source}")
+    keep = [k for k, r in enumerate(results) if r.Q_star >= args.min_q_star]
+    left_out = [(names[k], results[k]) for k in range(len(results)) if k not in keep]
+    for name, r in left_out:
+        print(f"{name}: Q* = {r.Q_star:.3g} < --min-q-star {args.min_q_star:g}: left out of the fits")
+    results, profiles, splits, names = ([x[k] for k in keep] for x in (results, profiles, splits, names))
     if len(results) < 3:
         return 0
     from .scaling import fit_scaling, write_fit_json
@@ -158,7 +166,7 @@ def analyze_main(argv: list[str] | None = None) -> int:
         from .plots import all_figures
         figures = all_figures(results, splits, fit, out)
     from .report import write_report
-    write_report(fit, results, out, figures)
+    write_report(fit, results, out, figures, left_out=left_out, min_q_star=args.min_q_star)
     print(f"fit: c_M={fit.c_M.value:.3g} mu_b={fit.mu_b.value:.3g} Theta_t={fit.Theta_t.value:.4g} "
           f"vx_t={fit.vx_t.value:.3g} -> {out / 'fit.json'}")
     return 0

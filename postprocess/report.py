@@ -29,8 +29,10 @@ def _num(x: float, fmt: str = ".4g") -> str:
     return "n/a" if x is None or not math.isfinite(x) else format(x, fmt)
 
 
-def write_report(fit: ScalingFit, results: Sequence, out_dir: Path, figures: Sequence[Path] = ()) -> Path:
-    """Write ``out_dir/report.md``; returns its path."""
+def write_report(fit: ScalingFit, results: Sequence, out_dir: Path, figures: Sequence[Path] = (),
+                 left_out: Sequence = (), min_q_star: float = math.nan) -> Path:
+    """Write ``out_dir/report.md``; returns its path. ``left_out``: (name, result) of runs analysed but not fitted
+    (Q* < ``min_q_star``: no transport)."""
     out_dir = Path(out_dir)
     lvl = int(round(100 * fit.level))
     L = ["# demcouple analysis: scaling of the transport rate (Pähtz & Durán 2020)", "",
@@ -54,6 +56,14 @@ def write_report(fit: ScalingFit, results: Sequence, out_dir: Path, figures: Seq
             s = g.a_c.value + g.a_d.value
             L.append(f"| closure checks ({tag}) | 2(a_c + a_d) = {_num(2 * s)} vs vx*_t; "
                      f"b_c/(a_c + a_d) = {_num(g.b_c.value / s)} vs c_M | Eq. 3 |")
+    fitted = [(g.s, g.Ga) for g in fit.groups]
+    unfitted = sorted({(r.s, r.Ga) for r in results
+                       if not any(math.isclose(r.s, a, rel_tol=1e-9) and math.isclose(r.Ga, b, rel_tol=1e-9)
+                                  for a, b in fitted)})
+    if unfitted:
+        L += ["", "Not fitted (fewer than 3 runs of this (s, Ga)): " + ", ".join(
+            f"s = {a:g}, Ga = {b:g} ({sum(1 for r in results if (r.s, r.Ga) == (a, b))} runs; per-run numbers below)"
+            for a, b in unfitted) + "."]
     L += ["", "a_c is the bed-contact (linear in M*) and b_c the binary-collision (quadratic) coefficient, as in "
           "Eq. (3); the paper's defining sentence swaps the names.", "",
           "## Runs", "", "| s | Ga | Θ | M* | Q* | vx* | z_r | D^c* | D^d* | (½Q*cosα − D^c* − D^d*)/(½Q*cosα) "
@@ -67,6 +77,10 @@ def write_report(fit: ScalingFit, results: Sequence, out_dir: Path, figures: Seq
                  f"{_num(getattr(r, 'momentum_residual_zx', math.nan), '.3f')}, "
                  f"{_num(getattr(r, 'momentum_residual_zz', math.nan), '.3f')} "
                  f"({_SOURCE.get(getattr(r, 'momentum_balance_source', ''), 'snapshots')}) |")
+    if left_out:
+        L += ["", f"Left out of the fits and figures (Q* < {min_q_star:g}, no transport; `--min-q-star`): "
+              + ", ".join(f"{n} (s = {r.s:g}, Ga = {r.Ga:g}, Θ = {r.Theta:g}, Q* = {r.Q_star:.2g})"
+                          for n, r in left_out) + "; their transport.json is written."]
     L += ["", "## Contact dissipation split at z_c (Fig. 2)", "",
           "| s | Ga | Θ | z_r | z_r (on-the-fly profiles) | z_c | h_c | D^c↑*(z_c) | D^c↓*(z_c) | D^c↑*/M*² | "
           "D^c↓*/M* | ∫ split / D^c* − 1 | split from |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]

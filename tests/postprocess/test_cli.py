@@ -37,6 +37,32 @@ def test_analyze_three_runs_writes_everything(tmp_path):
     assert "c_M" in (out / "report.md").read_text()
 
 
+def test_runs_without_transport_are_left_out_of_the_fit(tmp_path):
+    """A run with Q* < --min-q-star (here: nothing moves) gets its transport.json but does not enter fit.json,
+    and report.md names it; the fit equals that of the transporting runs alone."""
+    rng = np.random.default_rng(5)
+    dirs = []
+    for theta in (0.1, 0.2, 0.35, 0.5):
+        samples, area, fixed = synthetic_samples(rng, theta, n_samples=4)
+        dirs.append(str(write_run(tmp_path / f"theta_{theta}", samples, fixed, Theta=theta, length=area)))
+    samples, area, fixed = synthetic_samples(rng, 0.02, n_samples=4)
+    for smp in samples:
+        smp["velocity"][:] = 0.0
+    rest = str(write_run(tmp_path / "theta_0.02", samples, fixed, Theta=0.02, length=area))
+    assert analyze_main(dirs + ["--out", str(tmp_path / "a"), "--no-figures"]) == 0
+    assert analyze_main([rest] + dirs + ["--out", str(tmp_path / "b"), "--no-figures"]) == 0
+    fa = json.loads((tmp_path / "a" / "fit.json").read_text())
+    fb = json.loads((tmp_path / "b" / "fit.json").read_text())
+    assert fb["Theta_t"]["value"] == pytest.approx(fa["Theta_t"]["value"], rel=1e-12)
+    assert fb["groups"][0]["n_runs"] == 4
+    assert (tmp_path / "b" / "theta_0.02" / "transport.json").exists()
+    assert "Left out of the fits" in (tmp_path / "b" / "report.md").read_text()
+    # with the rule off, the resting run enters the fit and moves Theta_t
+    assert analyze_main([rest] + dirs + ["--out", str(tmp_path / "c"), "--no-figures", "--min-q-star", "-1"]) == 0
+    fc = json.loads((tmp_path / "c" / "fit.json").read_text())
+    assert fc["groups"][0]["n_runs"] == 5
+
+
 def test_analyze_missing_run_is_usage_error(tmp_path, capsys):
     assert analyze_main([str(tmp_path / "nope"), "--out", str(tmp_path / "o")]) == 2
 
