@@ -559,9 +559,20 @@ class OpenFOAMFluid:
         S = -F / (self.rho_f * V)
         S[:, -1] += self.tau / (self.rho_f * V[0, -1])
         t_latest, tdir = self._latest()
-        if self._u_case_stale:
+        # Start: the new local-equilibrium columns plus the last call's 2D departure from its own (exact for a
+        # uniform bed; after a change of the bed the relaxed SIMPLE iteration only has to move the 2D part)
+        last_eq = getattr(self, "_last_u_eq", None)
+        if first:
+            u_start = u_eq
+        elif self.predictor == "newton" and last_eq is not None and last_eq.shape == u_eq.shape:
+            u_start = u_eq + (u_prev - last_eq)
+        else:
+            u_start = u_prev
+        if self._u_case_stale or self.predictor == "newton":
             vals = np.zeros((n * nx, 3))
-            vals[:, 0] = _of_order(u_eq[:, 1:] if first else u_prev[:, 1:])
+            vals[:, 0] = _of_order(u_start[:, 1:])
+            if not self._u_case_stale:   # keep the case's w
+                vals[:, 2] = xf.read_internal_field(tdir / xf.FIELD_VELOCITY, n * nx)[:, 2]
             xf.write_field(tdir, xf.FIELD_VELOCITY, vals,
                            {"bottom": "{ type noSlip; }", "top": "{ type zeroGradient; }"})
         u_case = xf.read_internal_field(tdir / xf.FIELD_VELOCITY, n * nx)[:, 0]
@@ -607,6 +618,7 @@ class OpenFOAMFluid:
         for i in range(nx):
             integrate_mixing_length(self.z_faces, u[i], self.nu, self.kappa, self.R_c, l_m[i])
         self.last_u = u.copy()
+        self._last_u_eq = u_eq.copy()
         self.calls += 1
         self.last_picard = 1
         return ChannelProfile(x=(np.arange(nx) + 0.5) * self.lx / nx, z=self.z_faces.copy(), u=u, w=w,
@@ -687,6 +699,7 @@ class OpenFOAMFluid:
         u = np.asarray(d["u"], dtype=np.float64)
         self.last_u = None if u.size == 0 else u.copy()
         self._u_case_stale = True   # restart OpenFOAM from the checkpointed profile, not the case's latest U
+        self._last_u_eq = None
 
 
 @dataclass

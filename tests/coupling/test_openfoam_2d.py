@@ -48,8 +48,9 @@ def test_bump_accelerates_the_flow_over_the_crest(tmp_path):
     trough (sign), by less than the depth-limited continuity bound H/(H - h) - 1 = 11 % at the top and by
     more near the bed, where the crest sits in faster fluid (the trough is sheltered). The case's top is open
     (p = 0, zero-gradient U), so the column flux is not exactly conserved (measured 1.2 %) and the inviscid
-    estimate is an upper bound for the top, not a target. Measured: u(z_b + 2)/.. = 1.94, u(z_b + 4)/.. = 1.24,
-    u_top ratio 1.0014."""
+    estimate is an upper bound for the top, not a target. Measured: u(z_b + 2)/.. = 1.937, u(z_b + 4)/.. = 1.242,
+    u_top ratio 1.0016 (the same with residual 1e-12; 1.941, 1.241, 1.0014 before the 2D predictor: a run
+    started from u_prev stopped on the residual 1e-9 before the slow modes of the relaxed SIMPLE had gone)."""
     faces, x, zb, _, _, prof = _channel(tmp_path, 20, 1.5)
     ic, it = int(np.argmin(np.abs(x - L / 2))), 0
     ratio = {dz: np.interp(zb[ic] + dz, faces, prof.u[ic]) / np.interp(zb[it] + dz, faces, prof.u[it])
