@@ -19,7 +19,7 @@ def reference_height(z, dz, phi, vx, p_zz, occupied, window: float = ZR_WINDOW) 
 
     Stated rule: d<v_x>/dz at each occupied box centre is the slope of a mass-weighted (phi dz) least-squares
     line through the <v_x> of the boxes whose centres lie within +-``window`` of it (centred differences of the
-    neighbouring occupied boxes where the window holds fewer than 3 boxes, or for ``window`` <= 0: the raw
+    neighbouring occupied boxes where the window holds fewer than 3 boxes or no mass, or for ``window`` <= 0: the raw
     estimate, whose box-scale noise makes the argmax jump between layers by ~0.5 d at 300 snapshots); z_r is the
     vertex of the parabola through the largest product and its two neighbours when these are the adjacent
     boxes (clipped to them), else the centre of the box with the largest product.
@@ -34,8 +34,8 @@ def reference_height(z, dz, phi, vx, p_zz, occupied, window: float = ZR_WINDOW) 
     if window > 0:
         for k in range(z.size):
             sel = np.abs(z - z[k]) <= window + 1e-9
-            if sel.sum() < 3:
-                continue  # too few boxes in the window: keep the centred difference
+            if sel.sum() < 3 or not np.sum(w[sel]) > 0:
+                continue  # too few (or massless) boxes in the window: keep the centred difference
             ww, zz, vv = w[sel], z[sel], vx[sel]
             zm = np.sum(ww * zz) / np.sum(ww)
             vm = np.sum(ww * vv) / np.sum(ww)
