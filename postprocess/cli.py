@@ -28,8 +28,9 @@ def _analyze_parser() -> argparse.ArgumentParser:
                                 description="Profiles, transport numbers and (>= 3 runs) the scaling fit.")
     p.add_argument("runs", nargs="+", metavar="RUN_DIR")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--start", type=float, default=None,
-                   help="first time to analyse [sqrt(d/g~)] (default: summary.json steady_from, else 0)")
+    p.add_argument("--start", type=float, nargs="+", default=None,
+                   help="first time to analyse [sqrt(d/g~)]: one value for all runs or one per run, in the order "
+                        "of RUN_DIR (default: summary.json steady_from, else 0)")
     p.add_argument("--start-rule", choices=("given", "max"), default="given",
                    help="given: start at --start; max: at max(--start, summary.json steady_from)")
     p.add_argument("--stride", type=int, default=1, help="use every n-th snapshot")
@@ -103,6 +104,10 @@ def analyze_main(argv: list[str] | None = None) -> int:
     args = _analyze_parser().parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.start is not None and len(args.start) not in (1, len(args.runs)):
+        print(f"demcouple analyze: --start takes 1 or {len(args.runs)} values, got {len(args.start)}",
+              file=sys.stderr)
+        return 2
     rule = BinningRule(mode=args.bins, dz=args.dz, phi_dense=args.phi_dense, min_count=args.min_count,
                        growth=args.growth)
     results, profiles, splits, names = [], [], [], []
@@ -112,7 +117,7 @@ def analyze_main(argv: list[str] | None = None) -> int:
         except (FileNotFoundError, KeyError, ValueError) as e:
             print(f"demcouple analyze: {rd}: {e}", file=sys.stderr)
             return 2
-        t0 = args.start
+        t0 = None if args.start is None else args.start[k if len(args.start) > 1 else 0]
         if t0 is not None and args.start_rule == "max":
             sf = run.summary.get("steady_from") if run.summary.get("steady", True) else None
             t0 = max(t0, float(sf)) if sf is not None else t0

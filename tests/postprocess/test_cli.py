@@ -67,6 +67,19 @@ def test_analyze_missing_run_is_usage_error(tmp_path, capsys):
     assert analyze_main([str(tmp_path / "nope"), "--out", str(tmp_path / "o")]) == 2
 
 
+def test_start_per_run(tmp_path):
+    """--start with one value per run: each run is averaged from its own start (n_samples counts it)."""
+    rng = np.random.default_rng(6)
+    dirs = []
+    for theta in (0.1, 0.2):
+        samples, area, fixed = synthetic_samples(rng, theta, n_samples=6)
+        dirs.append(str(write_run(tmp_path / f"theta_{theta}", samples, fixed, Theta=theta, length=area)))
+    assert analyze_main(dirs + ["--out", str(tmp_path / "o"), "--start", "1", "3"]) == 0
+    n = [json.loads((tmp_path / "o" / f"theta_{t}" / "transport.json").read_text())["n_samples"] for t in (0.1, 0.2)]
+    assert n == [5, 3]
+    assert analyze_main(dirs + ["--out", str(tmp_path / "p"), "--start", "1", "2", "3"]) == 2
+
+
 def test_law_table_and_plot(tmp_path, capsys):
     png = tmp_path / "q.png"
     rc = law_main(["--d", "242e-6", "--rho-p", "2500", "--rho-f", "1.225", "--nu", "1.5e-5", "--ustar", "0.2", "0.7",
