@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 ZR_WINDOW = 0.25  # [d] half-width of the local line fit that gives d<v_x>/dz for z_r
+PHI_DENSE = 0.1  # boxes with phi below this are rarefied and get merged (as postprocess.profiles.BinningRule)
+MIN_COUNT = 100  # grain samples per merged rarefied box (as BinningRule.min_count)
 
 
 def reference_height(z, dz, phi, vx, p_zz, occupied, window: float = ZR_WINDOW) -> float:
@@ -64,3 +66,42 @@ def load_above(edges, phi, z_r: float) -> np.ndarray:
     dz = np.diff(edges)
     above = np.clip((edges[1:] - z_r) / dz, 0.0, 1.0)
     return np.asarray(phi, float) @ (above * dz)
+
+
+def merge_rarefied(edges, phi, grain_samples, phi_dense: float = PHI_DENSE, min_count: float = MIN_COUNT):
+    """Merged box edges for profiles on ``edges`` (n_b + 1,): boxes with phi >= phi_dense stay; consecutive
+    rarefied boxes are merged bottom to top until a box holds ``min_count`` grain samples (``grain_samples``
+    (n_b,), centres summed over independent samples); a short remainder at the top joins the box below.
+    Returns (merged_edges, group (n_b,) int: the merged box of each box). The rule of
+    ``postprocess.profiles.make_edges`` ("merge"), for profiles that are already binned."""
+    edges = np.asarray(edges, float)
+    phi = np.asarray(phi, float)
+    grain_samples = np.asarray(grain_samples, float)
+    starts = [0]
+    acc = 0.0
+    for k in range(phi.size):
+        if phi[k] >= phi_dense:
+            if starts[-1] != k:
+                starts.append(k)
+            starts.append(k + 1)
+            acc = 0.0
+            continue
+        acc += grain_samples[k]
+        if acc >= min_count:
+            starts.append(k + 1)
+            acc = 0.0
+    if starts[-1] == phi.size and len(starts) > 1:
+        starts.pop()
+    elif len(starts) > 1 and acc < min_count and phi[starts[-1]:].max(initial=0.0) < phi_dense:
+        starts.pop()  # short rarefied remainder: joins the box below
+    starts = sorted(set(starts))
+    group = np.searchsorted(np.asarray(starts), np.arange(phi.size), side="right") - 1
+    merged = np.append(edges[np.asarray(starts)], edges[-1])
+    return merged, group
+
+
+def merged_means(group, dz, values):
+    """dz-weighted means of ``values`` (n_b,) over the merged boxes ``group`` (from ``merge_rarefied``)."""
+    n = int(group.max()) + 1
+    return np.bincount(group, weights=np.asarray(values, float) * dz, minlength=n) / \
+        np.bincount(group, weights=dz, minlength=n)

@@ -13,7 +13,7 @@ import numpy as np
 from demcouple import __version__
 from demcouple.coupling.averaging import (deposit_to_cells, deposit_to_columns, interpolate_velocity,
                                           interpolate_velocity_xz)
-from demcouple.bed_surface import load_above, reference_height
+from demcouple.bed_surface import load_above, merge_rarefied, merged_means, reference_height
 from demcouple.coupling.backends import FluidProfile, make_fluid_backend
 from demcouple.coupling.fluid_forces import apply_drag
 from demcouple.diagnostics import symmetric_power_sums
@@ -30,6 +30,7 @@ OVERLAP_WARNING = 0.05  # [d] overlaps above this are logged (issue 3: the maxim
 OVERLAP_ERROR = 0.2  # [d] overlaps above this mean the contacts are far too soft: stop with a clear error
 STEADY_CHECK_INTERVAL = 5.0  # [sqrt(d/g~)] how often the steady-state detector looks at Q(t), M(t)
 BED_SURFACE_FRACTION = 0.5  # provisional bed surface: highest height where phi >= this * max(phi)
+DECORRELATION_TIME = 0.5  # [sqrt(d/g~)] grain samples of profile rows count as independent this often (z_r)
 
 
 class SimulationError(RuntimeError):
@@ -469,12 +470,18 @@ class Simulation:
         w = rows["n_samples"][sel].astype(float)
         mean = {k: w @ rows[k][sel] / w.sum() for k in names}
         edges = rows["edges"]
-        phi = mean["phi"]  # rho_p phi (rho_p = 1)
+        # rarefied boxes merged as postprocess does for snapshots: grain samples counted as independent every
+        # DECORRELATION_TIME (the snapshot interval its min_count was chosen for)
+        span = float(rows["t"][sel][-1] - rows["t_start"][sel][0])
+        merged, group = merge_rarefied(edges, mean["phi"], mean["count"] * span / DECORRELATION_TIME)
+        dz = np.diff(edges)
+        m = {k: merged_means(group, dz, v) for k, v in mean.items()}
+        phi = m["phi"]  # rho_p phi (rho_p = 1)
         with np.errstate(invalid="ignore", divide="ignore"):
-            vx = np.where(phi > 0, mean["rho_phi_vx"] / phi, 0.0)
-            vz = np.where(phi > 0, mean["rho_phi_vz"] / phi, 0.0)
-        p_zz = mean["P_con_zz"] + mean["rho_phi_vzvz"] - phi * vz * vz  # contact + kinetic (fluctuations)
-        z_r = reference_height(0.5 * (edges[1:] + edges[:-1]), np.diff(edges), phi, vx, p_zz, mean["count"] > 0)
+            vx = np.where(phi > 0, m["rho_phi_vx"] / phi, 0.0)
+            vz = np.where(phi > 0, m["rho_phi_vz"] / phi, 0.0)
+        p_zz = m["P_con_zz"] + m["rho_phi_vzvz"] - phi * vz * vz  # contact + kinetic (fluctuations)
+        z_r = reference_height(0.5 * (merged[1:] + merged[:-1]), np.diff(merged), phi, vx, p_zz, m["count"] > 0)
         if not math.isfinite(z_r):
             return
         load = load_above(edges, rows["phi"][sel], z_r)

@@ -66,3 +66,29 @@ def test_summary_M_star_is_the_z_r_load_of_postprocess(tmp_path):
     assert abs(summary["M_star"] - res.M_star) < 3 * err
     assert abs(summary["z_r"] - res.z_r) < 0.05
     assert "M_star_provisional" in summary
+
+
+def test_merge_rarefied_matches_the_postprocess_binning_rule():
+    """Binned counts merged by ``merge_rarefied`` give the edges postprocess's "merge" rule builds from the
+    particle heights themselves (postprocess.profiles.make_edges), for a bed + exponential saltation layer."""
+    from demcouple.bed_surface import merge_rarefied, merged_means
+    from postprocess.profiles import BinningRule, make_edges
+
+    rng = np.random.default_rng(5)
+    n_samples, area = 40, 20.0
+    z = np.concatenate([rng.uniform(0.5, 6.0, 4000), 6.0 + rng.exponential(2.0, 600)])
+    volume = np.full(z.size, np.pi / 6.0)
+    rule = BinningRule()
+    expect = make_edges(z, volume, area, n_samples, rule)
+    lo = np.floor(z.min() / rule.dz) * rule.dz
+    n_fine = int(np.ceil((z.max() + 1e-9 - lo) / rule.dz))
+    fine = lo + rule.dz * np.arange(n_fine + 1)
+    idx = np.clip(np.searchsorted(fine, z, side="right") - 1, 0, n_fine - 1)
+    counts = np.bincount(idx, minlength=n_fine).astype(float)
+    phi = np.bincount(idx, weights=volume, minlength=n_fine) / (area * rule.dz * n_samples)
+    merged, group = merge_rarefied(fine, phi, counts, rule.phi_dense, rule.min_count)
+    np.testing.assert_allclose(merged, expect, rtol=0, atol=1e-9)
+    assert np.all(np.diff(group) >= 0) and group[-1] == merged.size - 2
+    # dz-weighted means conserve the integral of a field
+    dz = np.diff(fine)
+    np.testing.assert_allclose(np.sum(merged_means(group, dz, phi) * np.diff(merged)), np.sum(phi * dz))
