@@ -5,7 +5,7 @@
 Scene: ``COUPLED_SCENE`` of tests/coupling/test_openfoam.py (20 d slab, s = 2.65, Ga = 50, Θ = 0.2, 169-cell
 column, coupling_interval 500). Realisation k is the same run with the fluid profile multiplied by
 (1 + k·1e-12) after every solve (k = 0, ±1, ±2, ...): a round-off-sized change, which the grains' chaos turns
-into an independent realisation within ~2-4 time units. Prints each run's mean Q* over t >= STEADY_FROM with
+into an independent realisation (Q*(t) 0.1 % apart at t = 3, 10 % at t = 6, long before the window t >= 25). Prints each run's mean Q* over t >= STEADY_FROM with
 its block-averaging error, then per backend the ensemble mean, the run-to-run standard deviation and the
 error of the ensemble mean. ~4 s per built-in run and ~25 s per OpenFOAM run on a shared 2-core machine.
 """

@@ -19,8 +19,8 @@ Field files (OpenFOAM ascii, ``writePrecision`` 15 or 17 significant digits, cel
 | file | class | meaning | unit |
 |---|---|---|---|
 | ``U`` | volVectorField | fluid velocity (x, 0, z) | sqrt(g̃ d) |
-| ``k`` | volScalarField | frozen eddy viscosity ν_OF,t (nut = k/ω, ω = 1) | sqrt(g̃ d³) |
-| ``dragCoeff`` | volScalarField | implicit drag per volume B/(ρf) of the control volume | sqrt(g̃/d) |
+| ``k`` | volScalarField | frozen face viscosity − ν_OF (nut = k/ω, ω = 1; includes the drag flux −¼Δz²B/ρf) | sqrt(g̃ d³) |
+| ``dragCoeff`` | volScalarField | implicit (lumped) drag W/(ρf V) of the control volume | sqrt(g̃/d) |
 | ``dragURef`` | volVectorField | explicit source S as URef = S/c + U_last | sqrt(g̃ d) |
 | ``alpha.particles`` | volScalarField | particle volume fraction φ (for ParaView) | - |
 """

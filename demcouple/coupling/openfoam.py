@@ -524,8 +524,11 @@ class OpenFOAMFluid:
         Closure (docs/openfoam.md, "2D"): each column's frozen eddy viscosity is that of its local-equilibrium
         Durán column (the built-in Newton solution with the column's own φ, f, B and previous velocity);
         OpenFOAM then solves the 2D momentum and continuity equations (advection, pressure, x-diffusion) with
-        these viscosities and the per-cell drag fields in one run per call. A uniform bed reproduces the 1D
-        result. Returns a ChannelProfile with node velocities u, w (nx, n + 1).
+        these viscosities and the per-cell drag fields in one run per call, started (predictor "newton") from
+        the new equilibrium columns plus the last call's 2D departure from its own, u_eq + (u_prev − u_eq,prev).
+        A uniform bed reproduces the 1D result (8e-14 u*, 1 SIMPLE iteration). f must follow each column's own
+        u_prev (as grains' drag does): an f that does not feeds x round-off back through B u_prev (docs/openfoam.md).
+        Returns a ChannelProfile with node velocities u, w (nx, n + 1).
         """
         from demcouple.fluid.mixing_length import PHI_FLOOR, integrate_mixing_length
 
