@@ -45,7 +45,7 @@ def cost(length: float, bed_cache: str) -> str:
             ps.accumulate(sim)
         acc_t.append((time.perf_counter() - t0) / 2000)
     s, nl = sim.state, sim.dem.neighbors
-    args = [ps.edges, ps.n_uniform, s.position, s.velocity, sim.velocity_before, s.force, sim.fluid_force, s.mass,
+    args = [ps.edges, s.position, s.velocity, sim.velocity_before, s.force, sim.fluid_force, s.mass,
             s.radius, sim.added_mass, s.fixed, sim.dem.gravity, sim.dt, nl.row_start, nl.pair_j, nl.pair_force,
             nl.pair_overlap, s.box.length, sim.dem.wall_overlap, ps.pair_sum, ps.sums]
 

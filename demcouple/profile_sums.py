@@ -55,6 +55,7 @@ import math
 import numpy as np
 
 from demcouple._jit import jit
+from demcouple.coupling.averaging import find_cell
 from demcouple.dem.periodic import minimum_image
 from demcouple.fluid.grid import make_grid
 from demcouple.schedules import TimeInterval
@@ -66,42 +67,6 @@ N_SUMS = 22
 
 
 # ---------------------------------------------------------------------------------------------- small laws
-@jit
-def box_of(edges, n_uniform, z):
-    """Index k of the box with edges[k] <= z < edges[k + 1]; clamped to the first and the last box.
-
-    The first ``n_uniform`` boxes have the height edges[1] - edges[0] (direct index there), binary search above.
-    """
-    n = edges.shape[0] - 1
-    if z < edges[n_uniform]:
-        if z < edges[0]:
-            return 0
-        k = int((z - edges[0]) / (edges[1] - edges[0]))
-        k = min(k, n_uniform - 1)
-        if z < edges[k] and k > 0:  # round-off of the division
-            k -= 1
-        elif z >= edges[k + 1] and k < n_uniform - 1:
-            k += 1
-        return k
-    if z >= edges[n - 1]:
-        return n - 1
-    lo, hi = n_uniform, n - 1  # edges[lo] <= z < edges[hi]
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if edges[mid] <= z:
-            lo = mid
-        else:
-            hi = mid
-    return lo
-
-
-def uniform_count(edges: np.ndarray) -> int:
-    """Number of leading boxes of height edges[1] - edges[0] (to 1e-9 relative), at least 1."""
-    dz = np.diff(edges)
-    same = np.abs(dz - dz[0]) <= 1e-9 * dz[0]
-    return int(np.argmin(same)) if not same.all() else int(dz.size)
-
-
 @jit
 def segment_share(lo, hi, z_lo, z_hi):
     """Length of the segment [z_lo, z_hi] inside the box [lo, hi] [d]."""
@@ -121,13 +86,13 @@ def cap_volume(plane, zc, r):
 
 
 @jit
-def add_branch_line(edges, n_uniform, z_i, z_j, bx, bz, fx, fz, sums):
+def add_branch_line(edges, z_i, z_j, bx, bz, fx, fz, sums):
     """Line kernel of one contact: b_a F_b times the fraction of the branch line [z_j, z_i] in each box."""
     z_lo = min(z_j, z_i)
     z_hi = max(z_i, z_j)
     span = z_hi - z_lo
     if span <= 1e-12:  # horizontal branch: all of it in the box holding it
-        k = box_of(edges, n_uniform, z_i)
+        k = find_cell(edges, z_i)
         sums[k, CXX] += bx * fx
         sums[k, CZZ] += bz * fz
         sums[k, CZX] += bz * fx
@@ -137,7 +102,7 @@ def add_branch_line(edges, n_uniform, z_i, z_j, bx, bz, fx, fz, sums):
     czz = bz * fz / span
     czx = bz * fx / span
     cxz = bx * fz / span
-    for k in range(box_of(edges, n_uniform, z_lo), box_of(edges, n_uniform, z_hi) + 1):
+    for k in range(find_cell(edges, z_lo), find_cell(edges, z_hi) + 1):
         w = segment_share(edges[k], edges[k + 1], z_lo, z_hi)  # times 1/span above
         sums[k, CXX] += w * cxx
         sums[k, CZZ] += w * czz
@@ -147,12 +112,12 @@ def add_branch_line(edges, n_uniform, z_i, z_j, bx, bz, fx, fz, sums):
 
 # ---------------------------------------------------------------------------------------------- the loop
 @jit
-def accumulate_profile_sums(edges, n_uniform, position, velocity, velocity_before, contact_force, fluid_force,
+def accumulate_profile_sums(edges, position, velocity, velocity_before, contact_force, fluid_force,
                             mass, radius, added_mass, fixed, gravity, dt, row_start, pair_j, pair_force, pair_overlap,
                             length, wall_overlap, pair_sum, sums):
     """Add one sample to ``sums`` (n_boxes, N_SUMS) (module docstring; serial scatter).
 
-    edges (n_boxes + 1,), the first n_uniform boxes of equal height (``uniform_count``);
+    edges (n_boxes + 1,) (box lookup: ``averaging.find_cell``, O(1) in the uniform fine layer);
     position, velocity, velocity_before, contact_force (walls included), fluid_force (drag) (N, 3); mass, radius,
     added_mass (C_a rho_f V, 0 for glued grains), wall_overlap (N,); fixed (N,) uint8; gravity (3,) [g~];
     the Verlet list in CSR form (row_start, pair_j) with pair_force (P, 3) on the row grain and pair_overlap (P,)
@@ -175,13 +140,13 @@ def accumulate_profile_sums(edges, n_uniform, position, velocity, velocity_befor
                 pair_sum[j, c] -= pair_force[p, c]
             bx = minimum_image(position[i, 0] - position[j, 0], length)
             bz = position[i, 2] - position[j, 2]
-            add_branch_line(edges, n_uniform, position[i, 2], position[j, 2], bx, bz, fx, fz, sums)
+            add_branch_line(edges, position[i, 2], position[j, 2], bx, bz, fx, fz, sums)
     for i in range(n):
         z = position[i, 2]
         if fixed[i] == 0 and wall_overlap[i] > 0.0:  # the bottom wall as a contact partner at z = 0
-            add_branch_line(edges, n_uniform, z, 0.0, 0.0, z, contact_force[i, 0] - pair_sum[i, 0],
+            add_branch_line(edges, z, 0.0, 0.0, z, contact_force[i, 0] - pair_sum[i, 0],
                             contact_force[i, 2] - pair_sum[i, 2], sums)
-        k = box_of(edges, n_uniform, z)
+        k = find_cell(edges, z)
         frac = (z - edges[k]) / (edges[k + 1] - edges[k])
         frac = 0.0 if frac < 0.0 else (min(frac, 1.0))
         m = mass[i]
@@ -217,9 +182,9 @@ def accumulate_profile_sums(edges, n_uniform, position, velocity, velocity_befor
         sums[k, AMZ] += amz
         sums[k, AMXF] += amx * frac
         sums[k, AMZF] += amz * frac
-        k0 = box_of(edges, n_uniform, z - r)
+        k0 = find_cell(edges, z - r)
         below = cap_volume(edges[k0], z, r)  # 0 unless the sphere reaches below the bottom edge (wall overlap)
-        for kk in range(k0, box_of(edges, n_uniform, z + r) + 1):
+        for kk in range(k0, find_cell(edges, z + r) + 1):
             above = cap_volume(edges[kk + 1], z, r)
             sums[kk, SLICE] += above - below
             below = above
@@ -287,7 +252,6 @@ class ProfileSums:
         self.every = int(every)
         self.interval = float(interval)
         self.dt = float(dt)
-        self.n_uniform = uniform_count(self.edges)
         self.sums = np.zeros((self.edges.size - 1, N_SUMS))
         self.n_samples = 0
         self.t_start = 0.0
@@ -316,7 +280,7 @@ class ProfileSums:
         if (sim.step + 1) % self.every:
             return
         s, nl = sim.state, sim.dem.neighbors
-        accumulate_profile_sums(self.edges, self.n_uniform, s.position, s.velocity, sim.velocity_before, s.force,
+        accumulate_profile_sums(self.edges, s.position, s.velocity, sim.velocity_before, s.force,
                                 sim.fluid_force, s.mass, s.radius, sim.added_mass, s.fixed, sim.dem.gravity, sim.dt,
                                 nl.row_start, nl.pair_j, nl.pair_force, nl.pair_overlap, s.box.length,
                                 sim.dem.wall_overlap, self.pair_sum, self.sums)

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from demcouple.fluid.grid import make_grid
-from demcouple.profile_sums import (CXX, CXZ, CZX, CZZ, N_SUMS, ProfileSums, accumulate_profile_sums, box_of,
-                                    interval_means, uniform_count)
+from demcouple.coupling.averaging import find_cell
+from demcouple.profile_sums import CXX, CXZ, CZX, CZZ, N_SUMS, ProfileSums, accumulate_profile_sums, interval_means
 
 LENGTH = 5.0  # [d] x period of the random configurations
 AREA = LENGTH  # quasi-2D: area = length * 1 d
@@ -61,12 +61,12 @@ def random_configuration(seed, n=14, all_static=False):
                 pair_overlap=pair_overlap, wall_overlap=wall_overlap, pair_i=i, wall_force=wall_force)
 
 
-EDGES = make_grid(8.0, 0.05, 3.0, 1.2)  # uniform to 3 d, then growing: both branches of box_of
+EDGES = make_grid(8.0, 0.05, 3.0, 1.2)  # uniform to 3 d, then growing: both branches of find_cell
 
 
 def run_kernel(cfg, edges=EDGES):
     sums = np.zeros((edges.size - 1, N_SUMS))
-    accumulate_profile_sums(edges, uniform_count(edges), cfg["position"], cfg["velocity"], cfg["velocity_before"],
+    accumulate_profile_sums(edges, cfg["position"], cfg["velocity"], cfg["velocity_before"],
                             cfg["contact_force"], cfg["fluid_force"], cfg["mass"], cfg["radius"], cfg["added_mass"],
                             cfg["fixed"], cfg["gravity"], cfg["dt"], cfg["row_start"], cfg["pair_j"],
                             cfg["pair_force"], cfg["pair_overlap"], LENGTH, cfg["wall_overlap"],
@@ -149,10 +149,10 @@ def test_written_fields_are_the_layout_of_run_h5():
     assert set(run_kernel(random_configuration(0))) | written_per_row == set(PROFILE_FIELDS)
 
 
-def test_box_of_agrees_with_searchsorted():
+def test_box_lookup_agrees_with_searchsorted():
     z = np.concatenate([np.random.default_rng(5).uniform(-1.0, 9.0, 4000), EDGES, EDGES[:-1] + 1e-13])
     want = np.clip(np.searchsorted(EDGES, z, side="right") - 1, 0, EDGES.size - 2)
-    got = np.array([box_of(EDGES, uniform_count(EDGES), zz) for zz in z])
+    got = np.array([find_cell(EDGES, zz) for zz in z])
     np.testing.assert_array_equal(got, want)
 
 
@@ -187,7 +187,7 @@ def test_settled_column_carries_the_weight_above():
     nl = dem.neighbors
     edges = make_grid(12.0, 0.05, 10.0, 1.2)
     sums = np.zeros((edges.size - 1, N_SUMS))
-    accumulate_profile_sums(edges, uniform_count(edges), state.position, state.velocity, state.velocity,
+    accumulate_profile_sums(edges, state.position, state.velocity, state.velocity,
                             state.force, np.zeros((n, 3)), state.mass, state.radius, np.zeros(n), state.fixed,
                             dem.gravity, dt, nl.row_start, nl.pair_j, nl.pair_force, nl.pair_overlap, LENGTH,
                             dem.wall_overlap, np.zeros((n, 3)), sums)
