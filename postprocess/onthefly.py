@@ -21,7 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["OnTheFlyProfiles", "onthefly_profiles", "onthefly_blocks", "momentum_balance_forms", "select_rows"]
+__all__ = ["OnTheFlyProfiles", "onthefly_profiles", "onthefly_blocks", "momentum_balance_forms", "select_rows",
+           "merged_for_zr", "DECORRELATION_TIME"]
+
+DECORRELATION_TIME = 0.5  # [sqrt(d/g~)] grain samples of the rows count as independent this often (z_r boxes)
 
 _VECTOR = {"rho_phi_v": ("rho_phi_vx", None, "rho_phi_vz"), "f": ("f_x", None, "f_z"),
            "load": ("load_x", None, "load_z"), "load_am": ("load_am_x", None, "load_am_z"),
@@ -155,3 +158,30 @@ def momentum_balance_forms(prof: OnTheFlyProfiles, added_mass_ratio: float) -> d
     if prof.momentum_rate is not None and prof.P_full is not None:
         out["unsteady"] = (prof.P_full, prof.load + prof.momentum_rate)
     return out
+
+
+def merged_for_zr(prof: OnTheFlyProfiles, decorrelation_time: float = DECORRELATION_TIME):
+    """The on-the-fly profiles on boxes merged in rarefied regions as the snapshot profiles are
+    (``profiles.make_edges`` "merge": phi < 0.1 boxes joined until they hold 100 grain samples), with the grain
+    samples counted as independent every ``decorrelation_time`` (the snapshot interval that rule was chosen for;
+    the same rule as ``demcouple.simulation``'s summary z_r). On the run's 0.05 d boxes the dilute layer of a
+    saltation run holds ~0.03 grains per box and <v_x> is noisy box to box.
+
+    Returns (z, dz, phi, vx, P_zz, occupied), arrays on the merged boxes, for ``demcouple.bed_surface``.
+    Densities are dz-weighted means of the box densities; <v_x> and the kinetic stress are formed from the merged
+    moments (P_zz = P_con_zz + rho_p phi <v_z v_z> - rho_p phi <v_z>^2).
+    """
+    from demcouple.bed_surface import merge_rarefied, merged_means
+
+    span = max(prof.t_end - prof.t_start, decorrelation_time)
+    merged, group = merge_rarefied(prof.edges, prof.phi, prof.count * span / decorrelation_time)
+    mvz = prof.phi * prof.vel[:, 2]
+    fields = {"phi": prof.phi, "mvx": prof.phi * prof.vel[:, 0], "mvz": mvz,
+              "mvzvz": prof.P_kin[:, 2, 2] + mvz * prof.vel[:, 2], "pcon": prof.P_con[:, 2, 2], "count": prof.count}
+    m = {k: merged_means(group, prof.dz, v) for k, v in fields.items()}
+    phi = m["phi"]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        vx = np.where(phi > 0, m["mvx"] / phi, 0.0)
+        vz = np.where(phi > 0, m["mvz"] / phi, 0.0)
+    dz = np.diff(merged)
+    return 0.5 * (merged[1:] + merged[:-1]), dz, phi, vx, m["pcon"] + m["mvzvz"] - phi * vz * vz, m["count"] > 0

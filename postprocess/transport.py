@@ -47,7 +47,8 @@ class TransportResult:
     ``D_c_down_star_zc`` and ``h_c`` (z_c = z_r + offset is a height; z_r and M always come from the snapshots,
     so that runs with and without on-the-fly rows share one rule); ``D_c_star_split`` = D^c-up*(0), the
     integral of the split's profile (equals ``D_c_star`` up to sampling: every ``every``-th step against every
-    step); ``z_r_onthefly``: the z_r rule applied to the on-the-fly profiles (a check of z_r; nan without them).
+    step); ``z_r_onthefly``: the z_r rule applied to the on-the-fly profiles, rarefied boxes merged as for the
+    snapshots (``onthefly.merged_for_zr``; a check of z_r; nan without them).
     """
 
     s: float
@@ -333,7 +334,9 @@ def analyze_run_split(run, start: int | None = None, stop: int | None = None, st
                 momentum_residual_zz=float(np.nanmax(mres[:, 2])) if mres.size else float("nan"),
                 momentum_residual_zx=float(np.nanmax(mres[:, 0])) if mres.size else float("nan"))
             res = with_split(res, fly, res.z_c, "profiles_onthefly")
-            res = dataclasses.replace(res, z_r_onthefly=bed_elevation(fly, zr_window))
+            from .onthefly import merged_for_zr
+
+            res = dataclasses.replace(res, z_r_onthefly=reference_height(*merged_for_zr(fly), zr_window))
             split = fly
     return prof, res, split
 

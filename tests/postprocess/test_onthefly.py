@@ -105,3 +105,28 @@ def test_analyze_run_uses_every_step_data_when_present(tmp_path):
     _, r, _ = momentum_balance_residual(fly, 2.0 * 0.5 + 0.1)
     assert res.momentum_residual_zx == pytest.approx(np.nanmax(np.abs(r[:, 0])))
     assert res.to_dict()["energy_balance_source"] == "timeseries"
+
+
+def test_merged_for_zr_joins_dilute_boxes_and_forms_velocity_from_merged_moments():
+    """Dense boxes (phi >= 0.1) stay; dilute ones are joined until they hold 100 grain samples (count x window /
+    0.5); the merged <v_x> is the mass-weighted mean, not the mean of the box velocities."""
+    from postprocess.onthefly import merged_for_zr
+
+    rng = np.random.default_rng(9)
+    n_box = 20
+    rows = synthetic_rows(rng, n_rows=2, n_box=n_box)  # window t = 0-2: 4 decorrelation times
+    rows["edges"] = np.arange(n_box + 1) * 0.05
+    phi = np.where(np.arange(n_box) < 8, 0.5, np.where(np.arange(n_box) % 2, 0.03, 0.01))
+    rows["phi"] = np.tile(phi, (2, 1))
+    vx = np.linspace(0.0, 5.0, n_box)
+    rows["rho_phi_vx"] = np.tile(phi * vx, (2, 1))
+    rows["count"] = np.tile(np.where(phi > 0.1, 10.0, 6.25), (2, 1))  # 25 samples per dilute box: groups of 4
+    z, dz, mphi, mvx, pzz, occ = merged_for_zr(onthefly_profiles(rows))
+    assert np.allclose(dz, [0.05] * 8 + [0.2] * 3) and np.allclose(z[:8], 0.025 + 0.05 * np.arange(8))
+    k = np.arange(8, 12)
+    assert mphi[8] == pytest.approx(phi[k].mean())
+    assert mvx[8] == pytest.approx(np.sum(phi[k] * vx[k]) / np.sum(phi[k]))
+    assert mvx[8] != pytest.approx(vx[k].mean(), rel=1e-3)
+    rows["count"] = np.tile(np.where(phi > 0.1, 10.0, 12.5), (2, 1))  # 50 samples per box: pairs
+    z, dz, *_ = merged_for_zr(onthefly_profiles(rows))
+    assert dz.size == 8 + 6 and np.allclose(dz[8:], 0.1)
