@@ -584,6 +584,7 @@ class OpenFOAMOptions(_Section):
     max_iterations: int = 2000
     residual: float = 1e-7
     keep_time_dirs: bool = False
+    closure_filter: int = 0  # dims = 2: columns the closure averages over (0 = all: the x-mean; 1 = per column)
     bed_profile: str = ""  # "" = flat | "bump" (dims = 2)
     bump_height: float = 1.0  # [d]
     bump_width: float = 20.0  # [d]
@@ -598,6 +599,7 @@ class OpenFOAMOptions(_Section):
         _range(k("max_iterations"), self.max_iterations, 1, meaning="the iteration limit")
         _range(k("residual"), self.residual, 0.0, 1.0, lo_open=True, hi_open=True,
                meaning="the residual target")
+        _range(k("closure_filter"), self.closure_filter, 0, meaning="the closure filter width in columns")
         _choice(k("bed_profile"), self.bed_profile, ["", "bump"], meaning='the bed profile ("" = flat)')
         if self.bed_profile and self.dims != 2:
             raise _err(k("bed_profile"), self.bed_profile,

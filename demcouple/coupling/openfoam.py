@@ -55,6 +55,7 @@ SOURCE_FREQUENCY = 1e-6     # [sqrt(g~/d)] coefficient c of the explicit-source 
 FACE_DIRECTION = "faceDir"   # surfaceScalarField +1: face viscosity from the owner cell (template 0.orig/)
 PICARD_STALL_BELOW = 1e-5  # [u*] a Picard change above this is never taken for a stall at a run's accuracy
 U_RELAXATION = {"duran": 0.9999, "smagorinsky": 0.999}
+DEFAULT_CLOSURE_FILTER = 0  # x-z channel: closure filter width in columns (0 or >= nx: the x-mean; 1: per column)
 U_RELAXATION_2D = 0.7        # x-z channel: advection and a real Uz (0.9 diverges with 0.44 d cells in a real bed, 0.9999 over a bump)
 
 # The one table of the case entries demcouple edits (file, key path, why). Everything else is the template's.
@@ -177,7 +178,8 @@ class OpenFOAMFluid:
                    picard_max=int(getattr(opts, "picard_max", 30)),
                    picard_tolerance=float(getattr(opts, "picard_tolerance", 1e-7)),
                    kappa=float(scene.fluid.kappa), R_c=float(scene.fluid.R_c),
-                   predictor=str(getattr(opts, "predictor", "newton")), nx=nx, lx=lx)
+                   predictor=str(getattr(opts, "predictor", "newton")), nx=nx, lx=lx,
+                   closure_filter=int(opts.closure_filter))
 
     @classmethod
     def from_parameters(cls, rho_f: float, nu: float, tau: float, faces, run_dir, *, closure: str = "duran",
@@ -185,7 +187,7 @@ class OpenFOAMFluid:
                         keep_time_dirs: bool = False, picard_max: int = 30, picard_tolerance: float = 1e-7,
                         kappa: float = KAPPA, R_c: float = MIXING_LENGTH_RC,
                         template: Path | None = None, predictor: str = "newton", nx: int = 1,
-                        lx: float = 1.0) -> "OpenFOAMFluid":
+                        lx: float = 1.0, closure_filter: int = DEFAULT_CLOSURE_FILTER) -> "OpenFOAMFluid":
         """Backend for ρf [ρp], ν [sqrt(g~ d³)], τ [ρp g~ d] on ``faces`` (n + 1,) [d]; case in run_dir/CFD.
 
         max_iterations: SIMPLE iterations per OpenFOAM run; residual: Ux residual that ends a run;
@@ -199,19 +201,23 @@ class OpenFOAMFluid:
         self._init(float(rho_f), float(nu), float(tau), np.asarray(faces, dtype=np.float64), Path(run_dir),
                    closure=closure, max_iterations=max_iterations, residual=residual, timeout_s=timeout_s,
                    keep_time_dirs=keep_time_dirs, picard_max=picard_max, picard_tolerance=picard_tolerance,
-                   kappa=kappa, R_c=R_c, template=template, predictor=predictor, nx=nx, lx=lx)
+                   kappa=kappa, R_c=R_c, template=template, predictor=predictor, nx=nx, lx=lx,
+                   closure_filter=closure_filter)
         return self
 
     # ------------------------------------------------------------------------------------ set-up
     def _init(self, rho_f, nu, tau, faces, run_dir, *, closure, max_iterations, residual, timeout_s,
               keep_time_dirs, picard_max, picard_tolerance, kappa, R_c, template=None, predictor="newton",
-              nx=1, lx=1.0):
+              nx=1, lx=1.0, closure_filter=DEFAULT_CLOSURE_FILTER):
         if closure not in ("duran", "smagorinsky"):
             raise ValueError(f"closure must be 'duran' or 'smagorinsky', got {closure!r}")
         if predictor not in ("newton", "picard"):
             raise ValueError(f"predictor must be 'newton' or 'picard', got {predictor!r}")
         self.predictor = predictor
         self.nx, self.lx = int(nx), float(lx)
+        # 0 = all columns (the x-mean): measured on a flat coupled bed, 25 columns of 4 d: Q* 0.142 against 0.094
+        # with per-column closures and 0.166 for the built-in column on the same grid (docs/openfoam.md)
+        self.closure_filter = self.nx if int(closure_filter) <= 0 else int(closure_filter)
         if faces.ndim != 1 or faces.shape[0] < 3 or faces[0] != 0.0 or np.any(np.diff(faces) <= 0.0):
             raise ValueError("faces must increase strictly from faces[0] = 0 and hold at least 2 cells")
         self.env = find_openfoam()
@@ -539,18 +545,22 @@ class OpenFOAMFluid:
         if np.any(B < 0.0):
             raise ValueError("B_xz must be >= 0")
         deadline = time.monotonic() + self.timeout_s
-        one_minus_phi = np.maximum(1.0 - phi, PHI_FLOOR)
         first = self.last_u is None
         u_prev = np.zeros((nx, n + 1)) if first else self.last_u.copy()
         t0 = time.perf_counter()
         u_eq = np.empty((nx, n + 1))
         cells = np.empty((nx, n))
         walls = np.empty(nx)
+        # The closure columns see x-filtered inputs (``closure_filter`` columns, periodic box): grain-scale bed
+        # noise between narrow columns is sub-grid roughness, not resolved topography (docs/openfoam.md, "2D").
+        width = self.closure_filter
+        phi_c, f_c, B_c, up_c = (_x_filter(a, width) for a in (phi, f, B, u_prev))
+        omp_c = np.maximum(1.0 - phi_c, PHI_FLOOR)
         for i in range(nx):
             col = self._predictor_column()
-            start = col.cold_start(phi[i], f[i]) if first else u_prev[i]
-            u_eq[i] = self._predict(phi[i], f[i], B[i], u_prev[i], start)
-            cells[i], walls[i] = self._column_viscosity(u_eq[i], one_minus_phi[i], f[i], B[i], u_prev[i])
+            start = col.cold_start(phi_c[i], f_c[i]) if first else up_c[i]
+            u_eq[i] = self._predict(phi_c[i], f_c[i], B_c[i], up_c[i], start)
+            cells[i], walls[i] = self._column_viscosity(u_eq[i], omp_c[i], f_c[i], B_c[i], up_c[i])
         low = min(cells.min(), walls.min())
         self._keep_k_positive(low)
         k_cells, k_walls = cells - self.nu_of, walls - self.nu_of
@@ -717,6 +727,18 @@ class ChannelProfile:
     phi: np.ndarray            # (nx, n) the φ it was solved with
     iterations: int            # SIMPLE iterations of the run
     change: float              # max|u − u_prev| / u* of this call
+
+
+def _x_filter(a, width):
+    """Periodic moving average of a (nx, m) over ``width`` columns along x (even widths are rounded up to the
+    next odd one; width >= nx: the x-mean)."""
+    nx = a.shape[0]
+    half = int(width) // 2
+    if half == 0:
+        return a
+    if 2 * half + 1 >= nx:
+        return np.repeat(a.mean(0)[None], nx, 0)
+    return sum(np.roll(a, s, axis=0) for s in range(-half, half + 1)) / (2 * half + 1)
 
 
 def _of_order(a):

@@ -18,7 +18,9 @@ def _channel(tmp_path, nx, h):
     zb = 5.0 + h * np.cos(np.pi * (x - L / 2) / L) ** 2      # crest h above the trough at x = L/2
     phi = 0.6 * 0.5 * (1.0 - np.tanh((z[None, :] - zb[:, None]) / 0.5))
     B = 10.0 * 18.0 * NU * RHO_F * phi / (1.0 - phi) ** 3.1
-    of = OpenFOAMFluid.from_parameters(RHO_F, NU, TAU, faces, tmp_path, nx=nx, lx=L, max_iterations=3000)
+    # per-column closure: a smooth, resolved bed shape (the default x-mean closure is for grain-scale bed noise)
+    of = OpenFOAMFluid.from_parameters(RHO_F, NU, TAU, faces, tmp_path, nx=nx, lx=L, max_iterations=3000,
+                                       closure_filter=1)
     u = np.zeros((nx, faces.size))
     for _ in range(6):   # fixed bed: f = B u_prev
         prof = of.solve_2d(phi, B * 0.5 * (u[:, 1:] + u[:, :-1]), B)

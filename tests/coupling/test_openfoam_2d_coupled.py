@@ -7,7 +7,8 @@ H ≈ 15 d bounds the outer (inviscid) speed-up by H/(H − h) ≈ 1.25; near th
 than the sheltered flat part (inner layer), so the ratio is larger there (the uncoupled solve_2d test
 measured 1.94 at 2 d above a 1.5 d bump). Asserted: ratio at 2 d above the bed > 1.1 (sign and a clear
 magnitude), < 2.5 (no runaway), and it decreases with height; plus exact momentum exchange.
-Measured: 1.535 at 2 d, 1.147 at 6 d above the local bed (~24 s on the 2-core machine).
+Measured (default x-mean closure): 1.556 at 2 d, 1.125 at 6 d above the local bed (per-column closure:
+1.535, 1.147); ~25 s on the 2-core machine.
 """
 import numpy as np
 
