@@ -146,13 +146,10 @@ def run_variant(of, variant, su, iterations, tmp):
 def _set(path, assignments):
     from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
 
+    from demcouple.coupling.openfoam import set_entries
+
     f = ParsedParameterFile(str(path))
-    for key, value in assignments.items():
-        node = f
-        *parents, last = key.split("/")
-        for p in parents:
-            node = node[p]
-        node[last] = value
+    set_entries(f, assignments)
     f.writeFile()
 
 

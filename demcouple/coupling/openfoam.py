@@ -255,12 +255,7 @@ class OpenFOAMFluid:
     def _edit(self, rel: str, assignments: dict) -> None:
         t0 = time.perf_counter()
         f = self._parsed(rel)
-        for key, value in assignments.items():
-            node = f
-            *parents, last = key.split("/")
-            for p in parents:
-                node = node[p]
-            node[last] = value
+        set_entries(f, assignments)
         f.writeFile()
         self.timings["edit"] += time.perf_counter() - t0
 
@@ -727,6 +722,16 @@ class ChannelProfile:
     phi: np.ndarray            # (nx, n) the φ it was solved with
     iterations: int            # SIMPLE iterations of the run
     change: float              # max|u − u_prev| / u* of this call
+
+
+def set_entries(parsed, assignments: dict) -> None:
+    """Set entries of a PyFoam ParsedParameterFile by "a/b/c" key paths (the caller writes the file)."""
+    for key, value in assignments.items():
+        node = parsed
+        *parents, last = key.split("/")
+        for p in parents:
+            node = node[p]
+        node[last] = value
 
 
 def _x_filter(a, width):
