@@ -11,7 +11,7 @@ import pytest
 
 from demcouple.fluid.grid import make_grid
 from demcouple.coupling.averaging import find_cell
-from demcouple.profile_sums import CXX, CXZ, CZX, CZZ, N_SUMS, ProfileSums, accumulate_profile_sums, interval_means
+from demcouple.profile_sums import N_SUMS, ProfileSums, accumulate_profile_sums, interval_means
 
 LENGTH = 5.0  # [d] x period of the random configurations
 AREA = LENGTH  # quasi-2D: area = length * 1 d

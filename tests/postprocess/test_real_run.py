@@ -34,7 +34,7 @@ import pytest
 
 from postprocess.onthefly import momentum_balance_forms, onthefly_blocks, onthefly_profiles
 from postprocess.reader import read_run
-from postprocess.transport import analyze_run, glued_layer_top, momentum_balance_residual
+from postprocess.transport import analyze_run, glued_layer_top
 
 ROOT = Path(__file__).resolve().parents[2]
 LENGTH = 25.0  # [d]
