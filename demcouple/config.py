@@ -581,7 +581,7 @@ class OpenFOAMOptions(_Section):
     nx: int = 20  # streamwise columns (dims = 2)
     timeout_s: float = 120.0  # [s wall clock] per solver call
     closure: str = "duran"  # "duran" | "smagorinsky"
-    max_iterations: int = 2000
+    max_iterations: int = 6000  # SIMPLE iterations per run (2000 left ~2 % tau unbalanced in a real 2D bed)
     residual: float = 1e-7
     keep_time_dirs: bool = False
     closure_filter: int = 0  # dims = 2: columns the closure averages over (0 = all: the x-mean; 1 = per column)
