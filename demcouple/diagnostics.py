@@ -9,6 +9,18 @@ from demcouple._jit import jit
 
 
 @jit
+def added_mass_force(added_mass, v, v_before, dt):
+    """-m_a dv/dt [rho_p g~ d^3] of one velocity component over one step (m_a = C_a rho_f V; 0 when off)."""
+    return -added_mass * (v - v_before) / dt
+
+
+@jit
+def symmetric_power(fx, fz, vx, vz):
+    """F_(x v_z) = (F_x v_z + F_z v_x)/2, the symmetrised power of paper Eq. (2)."""
+    return 0.5 * (fx * vz + fz * vx)
+
+
+@jit
 def symmetric_power_sums(contact_force, fluid_force, velocity, velocity_before, fixed, added_mass, dt):
     """(Σ F^c_(x v_z), Σ F^d_(x v_z)) over mobile grains [rho_p g~ d^3 sqrt(g~ d)], end-of-step velocities.
 
@@ -23,8 +35,8 @@ def symmetric_power_sums(contact_force, fluid_force, velocity, velocity_before, 
             continue
         vx = velocity[i, 0]
         vz = velocity[i, 2]
-        fdx = fluid_force[i, 0] - added_mass[i] * (vx - velocity_before[i, 0]) / dt
-        fdz = fluid_force[i, 2] - added_mass[i] * (vz - velocity_before[i, 2]) / dt
-        dc += 0.5 * (contact_force[i, 0] * vz + contact_force[i, 2] * vx)
-        dd += 0.5 * (fdx * vz + fdz * vx)
+        fdx = fluid_force[i, 0] + added_mass_force(added_mass[i], vx, velocity_before[i, 0], dt)
+        fdz = fluid_force[i, 2] + added_mass_force(added_mass[i], vz, velocity_before[i, 2], dt)
+        dc += symmetric_power(contact_force[i, 0], contact_force[i, 2], vx, vz)
+        dd += symmetric_power(fdx, fdz, vx, vz)
     return dc, dd

@@ -56,6 +56,7 @@ import numpy as np
 
 from demcouple._jit import jit
 from demcouple.coupling.averaging import find_cell
+from demcouple.diagnostics import added_mass_force, symmetric_power
 from demcouple.dem.periodic import minimum_image
 from demcouple.fluid.grid import make_grid
 from demcouple.schedules import TimeInterval
@@ -166,14 +167,14 @@ def accumulate_profile_sums(edges, position, velocity, velocity_before, contact_
             amx = 0.0
             amz = 0.0
         else:
-            amx = -added_mass[i] * (vx - velocity_before[i, 0]) / dt
-            amz = -added_mass[i] * (vz - velocity_before[i, 2]) / dt
+            amx = added_mass_force(added_mass[i], vx, velocity_before[i, 0], dt)
+            amz = added_mass_force(added_mass[i], vz, velocity_before[i, 2], dt)
             fdx = fluid_force[i, 0] + amx
             fdz = fluid_force[i, 2] + amz
             fax = m * gravity[0] + fdx
             faz = m * gravity[2] + fdz
-            sums[k, PC] += 0.5 * (contact_force[i, 0] * vz + contact_force[i, 2] * vx)
-            sums[k, PD] += 0.5 * (fdx * vz + fdz * vx)
+            sums[k, PC] += symmetric_power(contact_force[i, 0], contact_force[i, 2], vx, vz)
+            sums[k, PD] += symmetric_power(fdx, fdz, vx, vz)
         sums[k, FX] += fax
         sums[k, FZ] += faz
         sums[k, FXF] += fax * frac

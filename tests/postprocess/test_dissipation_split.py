@@ -17,7 +17,7 @@ from postprocess.reader import read_run
 from postprocess.scaling import fit_zc_collapse
 from postprocess.transport import (analyze_run, analyze_run_split, dissipation_split, split_at,
                                    transport_layer_thickness)
-from test_onthefly import synthetic_rows
+from test_onthefly import synthetic_rows, write_onthefly_rows
 from test_reader import synthetic_samples, write_run
 
 S = 2.65
@@ -89,12 +89,7 @@ def test_collapse_finds_the_constructed_zc_and_does_not_swap_a_c_b_c():
 
 def _add_onthefly(run_dir, rows):
     with h5py.File(run_dir / "run.h5", "a") as f:
-        g = f.create_group("profiles_onthefly")
-        for k, v in rows.items():
-            if k == "every":
-                g.attrs[k] = v
-            else:
-                g[k] = v
+        write_onthefly_rows(f, rows)
 
 
 def test_analyze_takes_split_and_h_c_from_onthefly_rows_and_names_the_source(tmp_path):

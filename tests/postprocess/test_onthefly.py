@@ -26,6 +26,16 @@ def synthetic_rows(rng, n_rows=6, n_box=8):
     return rows
 
 
+def write_onthefly_rows(h5, rows):
+    """Add ``rows`` (synthetic_rows) as /profiles_onthefly to an open run.h5 (``every`` as an attribute)."""
+    g = h5.create_group("profiles_onthefly")
+    for k, v in rows.items():
+        if k == "every":
+            g.attrs[k] = v
+        else:
+            g[k] = v
+
+
 def test_rows_are_weighted_by_their_samples_and_stresses_formed_from_the_means():
     rng = np.random.default_rng(1)
     rows = synthetic_rows(rng)
@@ -86,12 +96,7 @@ def test_analyze_run_uses_every_step_data_when_present(tmp_path):
         f["timeseries/t"] = t_ts
         for k, v in ts.items():
             f["timeseries/" + k] = v
-        g = f.create_group("profiles_onthefly")
-        for k, v in rows.items():
-            if k == "every":
-                g.attrs[k] = v
-            else:
-                g[k] = v
+        write_onthefly_rows(f, rows)
     run = read_run(new)
     _, res = analyze_run(run)
     assert res.energy_balance_source == "timeseries" and res.momentum_balance_source == "profiles_onthefly"
