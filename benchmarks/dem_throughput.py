@@ -4,13 +4,13 @@
     Stokes drag towards a linear shear profile above the bed (the agitation of ../shared/bench/liggghts_q2d);
     per-kernel profile of the quasi-2D case;
 (b) cost growth from 10^3 to 10^5 grains (quasi-2D beds of length N/8.5, tiled from the settled beds);
-(c) the stored LIGGGHTS bed (/work/shared/bench/liggghts_q2d, SI -> internal units d = 1 mm, rho = 2650,
-    g = 9.81) as a 3D periodic scene with the same contact constants and dt, and LIGGGHTS itself on it when
+(c) the stored LIGGGHTS bed (../shared/bench/liggghts_q2d from the repository root, or --liggghts-dir;
+    SI -> internal units d = 1 mm, rho = 2650, g = 9.81) as a 3D periodic scene with the same contact constants and dt, and LIGGGHTS itself on it when
     `liggghts` is on PATH (ratio printed).
 
-Usage: python benchmarks/dem_throughput.py [--quick] [--cache DIR] [--threads N] [--no-liggghts]
-Settled beds are cached (npz) in --cache (default /tmp/demcouple_bench_cache). Numba compile time is measured
-on a tiny system first and reported separately; every timed loop starts after a warm-up.
+Usage: python benchmarks/dem_throughput.py [--quick] [--cache DIR] [--threads N] [--no-liggghts] [--liggghts-dir DIR]
+Settled beds are cached (npz) in --cache (default demcouple_bench_cache in the system's temporary folder).
+Numba compile time is measured on a tiny system first and reported separately; every timed loop starts after a warm-up.
 Kernels are serial unless DEMCOUPLE_THREADS > 1 (demcouple/_jit.py); --threads N sets it before import.
 "per core" = rate / threads used. The last line is `particle_steps_per_s_per_core: <rate>` (quasi-2D bed).
 """
@@ -22,21 +22,25 @@ import math
 import os
 import shutil
 import subprocess
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-LIGGGHTS_DIR = Path("/work/shared/bench/liggghts_q2d")
+LIGGGHTS_DIR = HERE.parent.parent / "shared" / "bench" / "liggghts_q2d"  # ../shared/bench from the repo root
 
 
 def parse():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="small beds and short runs (a smoke test)")
-    p.add_argument("--cache", default="/tmp/demcouple_bench_cache", help="folder for settled beds")
+    p.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "demcouple_bench_cache"),
+                   help="folder for settled beds")
     p.add_argument("--threads", type=int, default=1, help="DEMCOUPLE_THREADS for this run (default 1)")
     p.add_argument("--no-liggghts", action="store_true", help="skip running LIGGGHTS itself")
+    p.add_argument("--liggghts-dir", type=Path, default=LIGGGHTS_DIR,
+                   help="folder of bench_q2d.data.gz and run.sh (default ../shared/bench/liggghts_q2d from the repo root)")
     p.add_argument("--skip-scaling", action="store_true")
     return p.parse_args()
 
@@ -228,9 +232,9 @@ V_UNIT = math.sqrt(G_SI * D_SI)  # [m/s]
 F_UNIT = RHO_SI * D_SI**3 * G_SI  # [N]
 
 
-def load_liggghts_bed():
+def load_liggghts_bed(bench_dir=LIGGGHTS_DIR):
     """bench_q2d.data.gz (id type diameter density x y z; Velocities: id vx vy vz wx wy wz) -> internal units."""
-    lines = gzip.open(LIGGGHTS_DIR / "bench_q2d.data.gz", "rt").read().splitlines()
+    lines = gzip.open(Path(bench_dir) / "bench_q2d.data.gz", "rt").read().splitlines()
     box = {}
     for ln in lines[:20]:
         parts = ln.split()
@@ -254,10 +258,10 @@ def load_liggghts_bed():
     return pos, radius, fixed, b, vel
 
 
-def run_liggghts(steps):
+def run_liggghts(steps, bench_dir=LIGGGHTS_DIR):
     if shutil.which("liggghts") is None:
         return None
-    out = subprocess.run(["bash", str(LIGGGHTS_DIR / "run.sh"), str(steps)], capture_output=True, text=True)
+    out = subprocess.run(["bash", str(Path(bench_dir) / "run.sh"), str(steps)], capture_output=True, text=True)
     for ln in out.stdout.splitlines()[::-1]:
         if ln.startswith("liggghts_particle_steps_per_s:"):
             return float(ln.split(":")[1])
@@ -323,8 +327,8 @@ def main():
             row(f"N = {n_mob}", r)
         print(f"  p-steps/s relative to the smallest bed: {', '.join(f'{x / rates[0]:.2f}' for x in rates)}")
 
-    print("\n(c) the LIGGGHTS bed (/work/shared/bench/liggghts_q2d) as a 3D periodic scene")
-    pos, radius, fixed, box, vel = load_liggghts_bed()
+    print(f"\n(c) the LIGGGHTS bed ({args.liggghts_dir}) as a 3D periodic scene")
+    pos, radius, fixed, box, vel = load_liggghts_bed(args.liggghts_dir)
     k_si = 1000.0
     k_int = k_si / (F_UNIT / D_SI)
     dt_int = 4e-6 / T_UNIT
@@ -337,7 +341,7 @@ def main():
     steps_l = 400 if quick else 4000
     r_l = ag_l.timed(500 if not quick else 100, steps_l)
     row("LIGGGHTS bed, demcouple", r_l)
-    lig = None if args.no_liggghts else run_liggghts(steps_l)
+    lig = None if args.no_liggghts else run_liggghts(steps_l, args.liggghts_dir)
     if lig is not None:
         print(f"  LIGGGHTS 3.8 serial, same run: {lig:.3e} particle-steps/s; demcouple / LIGGGHTS per core = "
               f"{r_l['pps_core'] / lig:.2f}")
