@@ -1,19 +1,25 @@
 """Bed preparation: a glued rough bottom layer, grains poured above it and settled to rest, cached on disk.
 
-The settled bed depends only on the domain, the grain-size distribution, the contact law and the seed, so it is
-cached under a key of exactly those and reused for every (s, Ga, Theta) with the same bed (a superset of "every
-Theta of the same (s, Ga, domain)"). Settling runs in vacuum under g~ with an extra viscous damping (time
+The settled bed depends only on the domain, the grain-size distribution, the contact law and its constants,
+the time step, the neighbour-list skin, the seed and the code that settles it, so it is cached under a key of
+exactly those (``bed_key``; the code enters as a hash of the sources of ``SETTLING_MODULES``) and reused for
+every (s, Ga, Theta) with the same bed. Settling runs in vacuum under g~ with an extra viscous damping (time
 constant ``SETTLE_DAMPING_TIME``) that speeds it up; it ends when the mean kinetic energy per mobile grain is
 below ``SETTLED_KE_BOUND`` m g~ d (then the grains are set to rest) and the bed has been damped for at least
-``SETTLE_MIN_TIME``.
+``SETTLE_MIN_TIME``. ``run.settle = false`` skips settling (and the cache): the run starts from the poured
+lattice. A ``stop`` callback ends settling early (``SettlingInterrupted``); nothing is cached then.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
+import importlib.util
 import json
 import logging
 import math
 import os
+import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +34,20 @@ SETTLED_KE_BOUND = 1e-6  # [m g~ d] mean kinetic energy per mobile grain at whic
 SETTLE_DAMPING_TIME = 0.5  # [sqrt(d/g~)] time constant of the extra viscous damping while settling
 SETTLE_MIN_TIME = 10.0  # [sqrt(d/g~)]
 SETTLE_MAX_TIME = 400.0  # [sqrt(d/g~)]
-BED_FORMAT = "demcouple-bed-1"
+BED_FORMAT = "demcouple-bed-2"
+# every demcouple module that settling runs (what ``import demcouple.bed`` loads; tests/test_bed.py checks it)
+SETTLING_MODULES = ("demcouple", "demcouple._jit", "demcouple.state", "demcouple.bed", "demcouple.dem",
+                    "demcouple.dem.contact_kernels", "demcouple.dem.contact_laws", "demcouple.dem.integrators",
+                    "demcouple.dem.neighbors", "demcouple.dem.periodic", "demcouple.dem.system",
+                    "demcouple.dem.timestep", "demcouple.dem.walls")
+
+
+class SettlingInterrupted(Exception):
+    """Settling was stopped by the ``stop`` callback (a signal); nothing was cached."""
+
+    def __init__(self, reason: str, t: float):
+        super().__init__(f"bed settling interrupted by {reason} at t = {t:.1f} (of at most {SETTLE_MAX_TIME:g})")
+        self.reason, self.t = reason, t
 
 
 @dataclass(frozen=True)
@@ -46,13 +65,26 @@ class Bed:
         return float(np.max(self.position[:, 2] + self.radius))
 
 
+@functools.lru_cache(maxsize=1)
+def settling_code_version() -> str:
+    """Hash of the sources of ``SETTLING_MODULES`` (a changed contact law or integrator gives a new key)."""
+    digest = hashlib.sha256()
+    for name in SETTLING_MODULES:
+        digest.update(name.encode())
+        digest.update(Path(importlib.util.find_spec(name).origin).read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def bed_key(scene) -> dict:
     """Everything the settled bed depends on (and nothing else)."""
+    import numba
+
     d, p, n = scene.domain, scene.physics, scene.numerics
-    key = {"format": BED_FORMAT, "dims": d.dims, "length": d.length, "width": d.width,
+    key = {"format": BED_FORMAT, "dims": d.dims, "length": d.length, "width": d.width, "height": d.height,
            "n_particles": d.n_particles_resolved, "polydispersity": p.polydispersity, "seed": scene.run.seed,
            "stiffness": scene.stiffness, "restitution": p.restitution, "friction": p.friction,
-           "tangential_stiffness_ratio": n.tangential_stiffness_ratio}
+           "tangential_stiffness_ratio": n.tangential_stiffness_ratio, "dt": scene.dt, "skin": n.skin,
+           "code": settling_code_version(), "numpy": np.__version__, "numba": numba.__version__}
     shape = bump_shape(scene)
     if shape is not None:  # flat beds keep their key (and cache files) unchanged
         key["bump_height"], key["bump_width"] = shape
@@ -140,9 +172,9 @@ def poured_grains(rng, n: int, length: float, width: float, dims: str, polydispe
     return np.column_stack([x % length, y, z]), 0.5 * d
 
 
-def settle(scene, rng: np.random.Generator, progress=None) -> Bed:
-    """Pour and settle a bed for the scene's domain (vacuum, damped). See module docstring for the criteria."""
-    dm, ph, nm = scene.domain, scene.physics, scene.numerics
+def pour(scene, rng: np.random.Generator) -> ParticleState:
+    """The glued layer and the mobile grains poured above it (at rest, no contacts between mobile grains)."""
+    dm, ph = scene.domain, scene.physics
     width = dm.periodic_width
     glued_pos, glued_r = glued_layer(rng, None, dm.length, dm.width, dm.dims, ph.polydispersity)
     n_mobile = dm.n_particles_resolved - glued_r.shape[0]
@@ -164,9 +196,19 @@ def settle(scene, rng: np.random.Generator, progress=None) -> Bed:
         mob_pos, mob_r = np.vstack([mob_pos, extra_pos]), np.concatenate([mob_r, extra_r])
         n_mobile += extra_r.size
     height = max(dm.height, float(np.max(mob_pos[:, 2])) + 2.0)
-    state = ParticleState.from_arrays(np.vstack([glued_pos, mob_pos]), np.concatenate([glued_r, mob_r]),
-                                      np.concatenate([np.ones(glued_r.shape[0]), np.zeros(n_mobile)]),
-                                      Box(dm.length, width, height))
+    return ParticleState.from_arrays(np.vstack([glued_pos, mob_pos]), np.concatenate([glued_r, mob_r]),
+                                     np.concatenate([np.ones(glued_r.shape[0]), np.zeros(n_mobile)]),
+                                     Box(dm.length, width, height))
+
+
+def settle(scene, rng: np.random.Generator, progress=None, stop: Callable[[], str | None] | None = None) -> Bed:
+    """Pour and settle a bed for the scene's domain (vacuum, damped). See module docstring for the criteria.
+
+    ``progress(t, ke)`` is called every 0.5 time units; so is ``stop()``, and a reason it returns (e.g. "SIGINT")
+    ends settling with ``SettlingInterrupted``.
+    """
+    ph, nm = scene.physics, scene.numerics
+    state = pour(scene, rng)
     contacts = ContactParameters(scene.stiffness, scene.stiffness * nm.tangential_stiffness_ratio, ph.restitution,
                                  ph.friction)
     dt = scene.dt
@@ -188,6 +230,9 @@ def settle(scene, rng: np.random.Generator, progress=None) -> Bed:
             ke = float(np.mean(0.5 * state.mass[mobile] * v2 / mass_gd))
             if progress is not None:
                 progress(step * dt, ke)
+            reason = stop() if stop is not None else None
+            if reason:
+                raise SettlingInterrupted(reason, step * dt)
             if step * dt >= SETTLE_MIN_TIME and ke < SETTLED_KE_BOUND:
                 break
     if ke >= SETTLED_KE_BOUND:
@@ -205,9 +250,13 @@ def save_bed(path: Path, bed: Bed, key: dict) -> None:
     """Write atomically (temporary file, then rename)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
-    np.savez(tmp, position=bed.position, radius=bed.radius, fixed=bed.fixed,
-             kinetic_energy_per_grain=bed.kinetic_energy_per_grain, key=json.dumps(key, sort_keys=True))
-    os.replace(tmp, path)
+    try:
+        np.savez(tmp, position=bed.position, radius=bed.radius, fixed=bed.fixed,
+                 kinetic_energy_per_grain=bed.kinetic_energy_per_grain, key=json.dumps(key, sort_keys=True))
+        os.replace(tmp, path)
+    except BaseException:  # Ctrl-C, disk full, ...: no half file stays behind
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def load_bed(path: Path, key: dict) -> Bed | None:
@@ -217,23 +266,25 @@ def load_bed(path: Path, key: dict) -> Bed | None:
             if json.loads(str(f["key"])) != key:
                 return None
             return Bed(f["position"], f["radius"], f["fixed"], float(f["kinetic_energy_per_grain"]))
-    except (OSError, KeyError, ValueError):
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
         return None
 
 
-def prepare_bed(scene, progress=None) -> tuple[Bed, Path | None, bool]:
-    """Settled bed for the scene: from the cache if present, else settled now (and cached if enabled).
+def prepare_bed(scene, progress=None, stop=None) -> tuple[Bed, Path | None, bool]:
+    """Settled bed for the scene: from the cache if present, else settled now and cached.
 
-    Returns (bed, cache_path or None, reused).
+    ``run.settle = false``: the poured, unsettled grains (``pour``), not cached. ``progress`` and ``stop`` go to
+    ``settle``. Returns (bed, cache_path or None, reused).
     """
-    key = bed_key(scene)
-    path = _cache_file(scene) if scene.run.settle else None
-    if path is not None:
-        bed = load_bed(path, key)
-        if bed is not None:
-            return bed, path, True
     rng = np.random.default_rng(scene.run.seed)
-    bed = settle(scene, rng, progress)
-    if path is not None:
-        save_bed(path, bed, key)
+    if not scene.run.settle:
+        state = pour(scene, rng)
+        return Bed(state.position.copy(), state.radius.copy(), state.fixed.copy(), 0.0), None, False
+    key = bed_key(scene)
+    path = _cache_file(scene)
+    bed = load_bed(path, key)
+    if bed is not None:
+        return bed, path, True
+    bed = settle(scene, rng, progress, stop)
+    save_bed(path, bed, key)
     return bed, path, False

@@ -1,0 +1,123 @@
+"""Bed preparation (demcouple/bed.py): the cache key holds everything the settled bed depends on (the code
+included), the cache file is written atomically, an interrupted settling caches nothing, and
+``run.settle = false`` starts from the poured lattice without settling."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from demcouple import bed as bed_module
+from demcouple.bed import (SETTLING_MODULES, Bed, SettlingInterrupted, bed_key, load_bed, pour, prepare_bed,
+                           save_bed, settle, settling_code_version)
+
+
+def cache_files(directory):
+    return sorted(p.name for p in directory.iterdir()) if directory.exists() else []
+
+
+def test_key_changes_with_what_the_bed_depends_on(make_scene):
+    base = make_scene()
+    key = bed_key(base)
+    assert key["dt"] == base.dt and key["skin"] == base.numerics.skin and key["code"] == settling_code_version()
+    for sections in ({"numerics": {"dt": 0.5 * base.dt}}, {"numerics": {"skin": 0.4}},
+                     {"numerics": {"tangential_stiffness_ratio": 0.5}}, {"domain": {"height": 40.0}},
+                     {"domain": {"length": 21.0}}, {"physics": {"polydispersity": 0.1}},
+                     {"physics": {"friction": 0.4}}, {"physics": {"restitution": 0.8}}, {"run": {"seed": 2}}):
+        assert bed_key(make_scene(**sections)) != key, sections
+    # the fluid and the flow do not enter: one bed serves every Theta with the same contact stiffness
+    other_theta = make_scene(physics={"Theta": 0.1})
+    assert other_theta.stiffness == base.stiffness
+    assert bed_key(other_theta) == key
+
+
+def test_key_changes_with_the_settling_code(make_scene, monkeypatch):
+    path = bed_module._cache_file(make_scene())
+    monkeypatch.setattr(bed_module, "settling_code_version", lambda: "another law")
+    assert bed_module._cache_file(make_scene()) != path
+
+
+def test_code_version_reads_the_sources(tmp_path, monkeypatch):
+    module = tmp_path / "fake_contact_law.py"
+    module.write_text("K = 1\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(bed_module, "SETTLING_MODULES", ("demcouple.bed", "fake_contact_law"))
+    settling_code_version.cache_clear()
+    try:
+        first = settling_code_version()
+        module.write_text("K = 2\n")
+        settling_code_version.cache_clear()
+        assert settling_code_version() != first
+    finally:
+        settling_code_version.cache_clear()
+
+
+def test_settling_modules_are_the_modules_bed_imports():
+    """SETTLING_MODULES must list every demcouple module that ``import demcouple.bed`` loads (a fresh process)."""
+    code = "import json, sys, demcouple.bed; print(json.dumps(sorted(m for m in sys.modules " \
+           "if m == 'demcouple' or m.startswith('demcouple.'))))"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
+    assert json.loads(r.stdout) == sorted(SETTLING_MODULES)
+
+
+def tiny_bed(n=4):
+    return Bed(np.arange(3.0 * n).reshape(n, 3), np.full(n, 0.5), np.zeros(n, dtype=np.uint8), 1e-7)
+
+
+def test_save_bed_interrupted_leaves_no_half_file(tmp_path, monkeypatch):
+    target = tmp_path / "beds" / "bed_x.npz"
+
+    def half_write(file, **arrays):
+        with open(file, "wb") as f:
+            f.write(b"PK\x03\x04 half a zip")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(np, "savez", half_write)
+    with pytest.raises(KeyboardInterrupt):
+        save_bed(target, tiny_bed(), {"k": 1})
+    assert cache_files(target.parent) == []
+
+
+def test_truncated_cache_file_is_a_miss(tmp_path):
+    path = tmp_path / "bed_x.npz"
+    save_bed(path, tiny_bed(), {"k": 1})
+    assert load_bed(path, {"k": 1}) is not None and load_bed(path, {"k": 2}) is None
+    path.write_bytes(path.read_bytes()[:100])
+    assert load_bed(path, {"k": 1}) is None
+
+
+def test_interrupted_settling_caches_nothing(make_scene, tmp_path):
+    scene = make_scene(run={"bed_cache": str(tmp_path / "beds")})
+    calls = []
+
+    def stop():
+        calls.append(1)
+        return "SIGINT" if len(calls) == 2 else None
+
+    with pytest.raises(SettlingInterrupted) as info:
+        prepare_bed(scene, stop=stop)
+    assert info.value.reason == "SIGINT" and info.value.t == pytest.approx(1.0, abs=2 * scene.dt)
+    assert "SIGINT" in str(info.value)
+    assert cache_files(tmp_path / "beds") == []
+
+
+def test_settle_false_starts_from_the_poured_lattice(make_scene, tmp_path):
+    """No settling and no cache: the grains are where ``pour`` puts them, at rest and without contacts."""
+    scene = make_scene(run={"settle": False, "bed_cache": str(tmp_path / "beds")})
+    bed, path, reused = prepare_bed(scene)
+    assert path is None and not reused and cache_files(tmp_path / "beds") == []
+    poured = pour(scene, np.random.default_rng(scene.run.seed))
+    np.testing.assert_array_equal(bed.position, poured.position)
+    np.testing.assert_array_equal(bed.radius, poured.radius)
+    mobile = bed.fixed == 0
+    pos, r = bed.position[mobile], bed.radius[mobile]
+    dx = pos[:, None, 0] - pos[None, :, 0]
+    dx -= scene.domain.length * np.rint(dx / scene.domain.length)
+    gap = np.hypot(dx, pos[:, None, 2] - pos[None, :, 2]) - (r[:, None] + r[None, :])
+    np.fill_diagonal(gap, np.inf)
+    assert gap.min() > 0.0  # the lattice spacing exceeds the largest diameter: no contacts
+    settled = settle(scene, np.random.default_rng(scene.run.seed))
+    assert settled.top < bed.top - 1.0  # settling would have compacted it
