@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import csv
 import math
+import os
+from importlib import resources
 from pathlib import Path
 from typing import Sequence
 
@@ -24,7 +26,8 @@ from .transport import dissipation_split, transport_layer_thickness  # noqa: E40
 
 __all__ = ["load_creyssels", "fig1", "fig2", "fig3b", "fig4", "fig_s1", "fig_s2", "all_figures"]
 
-CREYSSELS_CSV = Path("/work/shared/reference/data/creyssels2009_pydune.csv")
+# measurement data ship inside the package (pyproject package-data); each file's header names source and citation
+CREYSSELS_CSV = resources.files(__package__) / "data" / "creyssels2009_pydune.csv"
 CREYSSELS = {"d": 242e-6, "rho_p": 2500.0, "rho_f": 1.225}  # [m], [kg/m^3] as stated in the CSV header
 
 
@@ -52,9 +55,12 @@ def _group_of(r, fit):
     return None
 
 
-def load_creyssels(path: Path = CREYSSELS_CSV) -> dict[str, np.ndarray]:
-    """Creyssels et al. 2009 wind-tunnel data (PyDune digitisation): columns of the CSV as arrays."""
-    with open(path) as f:
+def load_creyssels(path=CREYSSELS_CSV) -> dict[str, np.ndarray]:
+    """Creyssels et al. 2009 wind-tunnel data (PyDune digitisation): columns of the CSV as arrays.
+
+    ``path``: a file path or an ``importlib.resources`` file (default: the copy shipped in ``postprocess/data``).
+    """
+    with (Path(path) if isinstance(path, (str, os.PathLike)) else path).open() as f:
         lines = [ln for ln in f if not ln.startswith("#")]
     rows = list(csv.reader(lines))
     head, data = rows[0], np.array(rows[1:], float)
