@@ -815,6 +815,18 @@ class Scene:
         """Largest stable dt [sqrt(d/g~)] of the stiffest contact."""
         return self.numerics.stability_limit(self.physics)
 
+    @property
+    def added_mass_enabled(self) -> bool:
+        """Added mass acts in this run: ``physics.added_mass_enabled`` and a fluid (``fluid.backend = "none"``
+        is vacuum: no drag, no added mass)."""
+        return self.physics.added_mass_enabled and self.fluid.enabled
+
+    @property
+    def added_mass_ratio(self) -> float:
+        """C_a rho_f/rho_p of this run (0 without added mass or without fluid): the ``added_mass_ratio`` of
+        ParticleState and of the every-step added-mass force."""
+        return self.physics.added_mass_ratio if self.added_mass_enabled else 0.0
+
     def resolved(self) -> dict[str, Any]:
         """Derived values written under ``resolved`` by :meth:`to_dict` (ignored when loading)."""
         p, dm = self.physics, self.domain
@@ -829,7 +841,7 @@ class Scene:
             "nu": p.nu,
             "u_star": p.u_star,
             "gravity_full": p.gravity_full,
-            "added_mass_enabled": p.added_mass_enabled,
+            "added_mass_enabled": self.added_mass_enabled,
             "n_steps": int(math.ceil(self.run.duration / self.dt - 1e-9)),
         }
         if self.material is not None:

@@ -93,7 +93,7 @@ class Simulation:
         n = state.n
         self.fluid_force = np.zeros((n, 3))
         # for the every-step dissipation sums of Eq. (2) (diagnostics.py): added mass C_a rho_f V per grain
-        self.added_mass = np.where(state.fixed == 0, state.mass * ph.added_mass_ratio, 0.0)
+        self.added_mass = np.where(state.fixed == 0, state.mass * scene.added_mass_ratio, 0.0)
         self.velocity_before = np.zeros((n, 3))
         self.dissipation_sums = [0.0, 0.0, 0]  # sum D^c Delta, sum D^d Delta, steps since the last sample
         self.profile_sums = ProfileSums.from_scene(scene, state)  # on-the-fly box profiles, None when off
@@ -528,4 +528,4 @@ def make_state(scene, bed) -> ParticleState:
     dm = scene.domain
     return ParticleState.from_arrays(bed.position.copy(), bed.radius.copy(), bed.fixed.copy(),
                                      Box(dm.length, dm.periodic_width, dm.height),
-                                     added_mass_ratio=scene.physics.added_mass_ratio)
+                                     added_mass_ratio=scene.added_mass_ratio)

@@ -204,3 +204,27 @@ def test_steady_energy_balance_eq2(steady_run):
     d_c = block_average(ts["D_c_star"][sel]).mean
     d_d = block_average(ts["D_d_star"][sel]).mean
     assert d_c > 0.0 and d_d > 0.0
+
+
+# ---------------------------------------------------------------------------------------- no fluid (vacuum)
+def test_backend_none_has_no_added_mass(make_scene, tmp_path):
+    """fluid.backend = "none" is vacuum (run.log: "no drag, no added mass"): for s = 2.65, where
+    physics.added_mass = "auto" is on, the grains keep their own mass as inertial mass (inv_mass = 1/m), the
+    resolved scene says added mass is off, and the fluid part of Eq. (2), D^d, is exactly 0 while grains
+    collide (before the fix: the inertial mass m (1 + C_a/s) and D^d = <sum -m_a dv/dt . v> != 0)."""
+    scene = make_scene(fluid={"backend": "none"})
+    assert scene.physics.added_mass_enabled  # the physics section alone would switch it on
+    assert scene.to_dict()["resolved"]["added_mass_enabled"] is False and scene.added_mass_ratio == 0.0
+    sim = new_sim(scene, tmp_path)
+    s = sim.state
+    mobile = s.fixed == 0
+    np.testing.assert_array_equal(s.inv_mass[mobile], 1.0 / s.mass[mobile])
+    assert "no drag, no added mass" in sim.active_forces()
+    s.velocity[mobile, 0] = 1.0  # set the bed in motion: collisions with the glued layer decelerate grains
+    s.velocity[mobile, 2] = 0.5
+    sim.run(1.0)
+    d_d = np.asarray(sim.series["D_d_star"])
+    d_c = np.asarray(sim.series["D_c_star"])
+    assert np.count_nonzero(np.isfinite(d_d)) >= 10
+    assert np.all(d_d[np.isfinite(d_d)] == 0.0)
+    assert np.max(np.abs(d_c[np.isfinite(d_c)])) > 1e-3  # grains did collide
