@@ -22,7 +22,7 @@ from demcouple.io.hdf5 import TIMESERIES, RunFileWriter
 from demcouple.profile_sums import ProfileSums
 from demcouple.schedules import TimeInterval, WallTimeInterval
 from demcouple.state import Box, ParticleState
-from demcouple.statistics import block_average, detect_steady_state, relative_error_reached
+from demcouple.statistics import block_average, detect_steady_state, hold_steady_state, relative_error_reached
 
 log = logging.getLogger(__name__)
 
@@ -121,6 +121,7 @@ class Simulation:
         self._pending = {name: [] for name in TIMESERIES}  # not yet in run.h5
         self.steady = None
         self.t_steady: float | None = None
+        self.steady_check_passed: bool | None = None  # the latest detector check itself (before the hold rule)
         self.writer: RunFileWriter | None = None
         self.vtk = None
         self.timeseries_schedule = TimeInterval(scene.run.timeseries_interval)
@@ -269,13 +270,23 @@ class Simulation:
         self.writer.append_snapshot(self.time, vectors, pi, pj, nl.pair_force[touching], branch)
 
     def update_steady_state(self) -> None:
+        """Run the steady-state detector on the record so far; once steady, stay steady
+        (``statistics.hold_steady_state``: later checks may move t_s, a failed one is logged, not reported)."""
         t = np.asarray(self.series["t"])
         if t.size < 64:
             return
-        self.steady = detect_steady_state(t, [np.asarray(self.series["Q"]), np.asarray(self.series["M"])])
-        if self.steady.steady and self.t_steady is None:
-            log.info("t = %.1f: steady state reached (from t_s = %.1f)", self.time, self.steady.t_steady)
+        current = detect_steady_state(t, [np.asarray(self.series["Q"]), np.asarray(self.series["M"])])
+        before = self.t_steady
+        self.steady = hold_steady_state(before, current, t)
         self.t_steady = self.steady.t_steady if self.steady.steady else None
+        if before is None and self.t_steady is not None:
+            log.info("t = %.1f: steady state reached (from t_s = %.1f)", self.time, self.t_steady)
+        elif before is not None and current.steady and current.t_steady != before:
+            log.info("t = %.1f: steady-state start moved from t_s = %.1f to %.1f", self.time, before, self.t_steady)
+        elif before is not None and not current.steady and self.steady_check_passed:
+            log.info("t = %.1f: the steady-state test does not pass on the record so far; still reported steady "
+                     "from t_s = %.1f (once steady, a run stays steady: docs/scene_reference.md)", self.time, before)
+        self.steady_check_passed = current.steady
 
     def _outputs_due(self) -> None:
         if self.timeseries_schedule.is_due(self.time):
@@ -421,6 +432,7 @@ class Simulation:
         out = {"s": self.scene.physics.s, "Ga": self.scene.physics.Ga, "Theta": self.scene.physics.Theta,
                "slope_deg": self.scene.physics.slope_deg, "steady": bool(steady),
                "t_steady": float(self.t_steady) if steady else None, "steady_from": float(t_from),
+               "steady_final_check": self.steady_check_passed,
                "t_end": float(self.time), "steps": int(self.step), "dt": self.dt,
                "n_particles": int(self.state.n), "n_mobile": int(self.state.n_mobile),
                "fluid_backend": self.scene.fluid.backend, "stop_reason": stop_reason,

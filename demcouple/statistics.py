@@ -20,6 +20,9 @@
 ``detect_steady_state(t, series_list)``
     Earliest time after which every series shows no drift (see its docstring for the rule).
 
+``hold_steady_state(previous_t_steady, current, t)``
+    The state a running simulation reports: once steady, it stays steady (see its docstring for the rule).
+
 ``relative_error_reached(x, target)``
     Whether the blocked standard error of the mean of x, relative to |mean|, is below ``target``.
 """
@@ -30,7 +33,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["BlockAverage", "SteadyState", "block_average", "detect_steady_state", "relative_error_reached"]
+__all__ = ["BlockAverage", "SteadyState", "block_average", "detect_steady_state", "hold_steady_state",
+           "relative_error_reached"]
 
 
 class BlockAverage(NamedTuple):
@@ -205,6 +209,29 @@ def detect_steady_state(t, series_list, *, step_fraction: float = 0.05, max_star
                for s in series):
             return SteadyState(True, float(t[i]), int(i))
     return SteadyState(False, None, None)
+
+
+def hold_steady_state(previous_t_steady: float | None, current: SteadyState, t) -> SteadyState:
+    """The reported steady state after one more check of a growing record: it never goes back to "not yet".
+
+    Rule (issue 10 item 24; docs/scene_reference.md, "Steady state").  ``current`` is ``detect_steady_state`` on
+    the whole record so far, ``previous_t_steady`` the start the run reported before (None: not yet steady).
+
+    - not steady before: report ``current`` as it is;
+    - steady before, and ``current`` passes: report ``current`` (t_s moves to where the evidence of the longer
+      record puts it, earlier or later);
+    - steady before, and ``current`` fails: keep reporting steady from ``previous_t_steady``.  A window that
+      once passed every test of ``detect_steady_state`` is not taken back by one failed later check (the
+      detector's candidate starts move with the record length, and a fluctuation of a short record can fail
+      the drift tests at one check and pass at the next); the caller logs the failed check.
+
+    ``t``: (n,) sample times of the record (for the index of ``previous_t_steady``).
+    """
+    if previous_t_steady is None or current.steady:
+        return current
+    t = np.asarray(t, dtype=np.float64).ravel()
+    index = int(np.searchsorted(t, previous_t_steady - 1e-9 * max(1.0, abs(previous_t_steady))))
+    return SteadyState(True, float(previous_t_steady), min(index, max(t.size - 1, 0)))
 
 
 def relative_error_reached(x, target: float, *, min_samples: int = 64) -> bool:

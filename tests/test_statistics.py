@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from demcouple.progress import ProgressBar
-from demcouple.statistics import SteadyState, block_average, detect_steady_state, relative_error_reached
+from demcouple.statistics import (SteadyState, block_average, detect_steady_state, hold_steady_state,
+                                  relative_error_reached)
 
 
 def ar1(n, a, rng, sigma=1.0):
@@ -111,6 +112,39 @@ def test_too_short_record():
         detect_steady_state(TIME, [np.zeros(N - 1)])
 
 
+def flipping_record(seed=6, n=4000, dt=0.05):
+    """A relaxation with slow AR(1) noise (correlation ~100 samples, as Q(t) of a 20 d slab) whose detector
+    result, checked every 100 samples on the growing record, goes yes -> not yet -> yes (seed 6: three times)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * dt
+    q = 1.0 + 2.0 * np.exp(-t / 10.0) + 0.3 * ar1(n, 0.98, rng)
+    m = 1.0 - 1.0 * np.exp(-t / 10.0) + 0.2 * ar1(n, 0.98, rng)
+    return t, q, m
+
+
+def test_held_steady_state_does_not_flip():
+    """Issue 10 item 24: once reported steady, every later report is steady; t_s moves only on a check that
+    passes (to that check's t_s); a failed check keeps the previous t_s."""
+    t, q, m = flipping_record()
+    raw, held, t_s = [], [], None
+    for k in range(100, t.size + 1, 100):
+        current = detect_steady_state(t[:k], [q[:k], m[:k]])
+        state = hold_steady_state(t_s, current, t[:k])
+        if t_s is not None:
+            assert state.steady
+            assert state.t_steady == (current.t_steady if current.steady else t_s)
+        if state.steady:
+            assert t[:k][state.index] == pytest.approx(state.t_steady)
+        t_s = state.t_steady if state.steady else None
+        raw.append(current.steady)
+        held.append(state.steady)
+    flips = sum(a and not b for a, b in zip(raw, raw[1:]))
+    assert flips >= 2  # the record does make the bare detector flip
+    first = held.index(True)
+    assert all(held[first:]) and not any(held[:first])
+    assert hold_steady_state(None, SteadyState(False, None, None), t) == SteadyState(False, None, None)
+
+
 def test_relative_error_reached():
     rng = np.random.default_rng(5)
     x = 10.0 + ar1(2**13, 0.8, rng)
@@ -160,3 +194,36 @@ def test_progress_bar_rate_limited_on_a_tty():
     bar.close()
     text = out.getvalue()
     assert text.endswith("\n") and "[" in text and "steps/s" in text
+
+
+# --- the steady state a run reports (demcouple/simulation.py, update_steady_state) -----------------------
+def test_simulation_reports_steady_without_flipping(make_scene, tmp_path):
+    """Issue 10 item 24 on the run's own path: the progress lines and summary.json of a Simulation fed the
+    flipping record (one detector check per 5 time units, as the run loop does) say "steady: yes" from the
+    first passing check on, never "not yet" again (before the fix: yes -> not yet -> yes, each with another
+    t_s), and summary.json's t_steady is the last reported one."""
+    from demcouple.bed import prepare_bed
+    from demcouple.simulation import STEADY_CHECK_INTERVAL, Simulation, make_state
+
+    scene = make_scene(fluid={"backend": "none"})
+    bed, _, _ = prepare_bed(scene)
+    sim = Simulation(scene, make_state(scene, bed), tmp_path)
+    t, q, m = flipping_record()
+    out = io.StringIO()
+    bar = ProgressBar(float(t[-1]), stream=out, enabled=False)
+    every = int(round(STEADY_CHECK_INTERVAL / (t[1] - t[0])))
+    lines = []
+    for k in range(every, t.size + 1, every):
+        sim.series["t"], sim.series["Q"], sim.series["M"] = list(t[:k]), list(q[:k]), list(m[:k])
+        sim.time = float(t[k - 1])
+        sim.update_steady_state()
+        lines.append(bar.format(sim.time, None, sim.steady, t_steady=sim.t_steady))
+    said = ["yes" if "steady: yes" in line else "no" for line in lines]
+    assert "yes" in said
+    first = said.index("yes")
+    assert said[first:] == ["yes"] * (len(said) - first), said
+    for name in ("Q_star", "M_star", "D_c_star", "D_d_star"):
+        sim.series[name] = list(q) if name == "Q_star" else list(m)
+    summary = sim.summary()
+    assert summary["steady"] is True and summary["t_steady"] == sim.t_steady
+    assert isinstance(summary["steady_final_check"], bool)
