@@ -1,7 +1,9 @@
 """Verlet half list built from a sorted cell list (Numba kernels + the NeighborList owner).
 
 Cells are identified by an integer key (iz * ny + iy) * nx + ix and the grains are sorted by key; neighbouring
-cells are found by binary search in the sorted keys. Nothing is allocated per cell, so the cost is
+cells are found by binary search in the sorted keys, once per occupied cell and stencil row (the three
+x-neighbours of a row have consecutive keys), and candidates are read from cell-sorted copies of the
+positions (contiguous memory). Nothing is allocated per cell, so the cost is
 O(N log N) and does not grow with the domain height (saltating grains hundreds of d above the bed cost
 nothing extra), unlike a dense cell grid.
 
@@ -44,67 +46,117 @@ def compute_cell_keys(position, cell_size, nx, ny, length, width, keys):
         keys[i] = (iz * ny + iy) * nx + ix
 
 
+MAX_RANGES = 18  # (dz, dy) rows of the stencil (9 in 3D) x at most 2 key ranges each (x wraps)
+
+
 @jit
-def _visit_candidates(i, position, radius, fixed, order, sorted_keys, cell_size, nx, ny, length, width,
-                      skin, keys, out_j, fill):
-    """Count (fill = False) or write (fill = True) the partners j > i of grain i; returns the count."""
-    key = keys[i]
-    ix = key % nx
-    iy = (key // nx) % ny
-    iz = key // (nx * ny)
-    dx_lo = -1 if nx > 1 else 0
-    dx_hi = 1 if nx > 1 else 0
+def cell_neighbor_ranges(sorted_keys, nx, ny):
+    """For each occupied cell (run of equal keys in sorted_keys), the index ranges of the sorted grains in
+    its 3 x 3 (x 3) neighbour cells, found once per cell instead of once per grain and cell.
+
+    The three x-neighbours (jx - 1, jx, jx + 1) of a stencil row have consecutive keys unless the row wraps
+    around x, so each row is one range [lo, hi) (two where it wraps): 2 binary searches per row, 6 per cell
+    in quasi-2D. Returns (cell_of_sorted (n,), ranges (n_cells_occupied, MAX_RANGES, 2), n_ranges (n_occ,)).
+    """
+    n = sorted_keys.shape[0]
+    cell_of_sorted = np.empty(n, dtype=np.int64)
+    n_occ = 0
+    for s in range(n):
+        if s == 0 or sorted_keys[s] != sorted_keys[s - 1]:
+            n_occ += 1
+        cell_of_sorted[s] = n_occ - 1
+    ranges = np.empty((n_occ, MAX_RANGES, 2), dtype=np.int64)
+    n_ranges = np.zeros(n_occ, dtype=np.int64)
     dy_lo = -1 if ny > 1 else 0
     dy_hi = 1 if ny > 1 else 0
-    count = 0
-    xi = position[i, 0]
-    yi = position[i, 1]
-    zi = position[i, 2]
-    for dz in range(-1, 2):
-        jz = iz + dz
-        if jz < 0:
+    c = -1
+    for s in range(n):
+        if s > 0 and sorted_keys[s] == sorted_keys[s - 1]:
             continue
-        for dy in range(dy_lo, dy_hi + 1):
-            jy = _wrap_index(iy + dy, ny)
-            for dx in range(dx_lo, dx_hi + 1):
-                jx = _wrap_index(ix + dx, nx)
-                nkey = (jz * ny + jy) * nx + jx
-                lo = np.searchsorted(sorted_keys, nkey, side="left")
-                hi = np.searchsorted(sorted_keys, nkey, side="right")
-                for s in range(lo, hi):
-                    j = order[s]
-                    if j <= i or (fixed[i] != 0 and fixed[j] != 0):
+        c += 1
+        key = sorted_keys[s]
+        ix = key % nx
+        iy = (key // nx) % ny
+        iz = key // (nx * ny)
+        m = 0
+        for dz in range(-1, 2):
+            jz = iz + dz
+            if jz < 0:
+                continue
+            for dy in range(dy_lo, dy_hi + 1):
+                jy = _wrap_index(iy + dy, ny)
+                base = (jz * ny + jy) * nx
+                if nx == 1:
+                    spans = ((0, 0), (0, -1))
+                elif ix == 0:
+                    spans = ((0, 1), (nx - 1, nx - 1))
+                elif ix == nx - 1:
+                    spans = ((nx - 2, nx - 1), (0, 0))
+                else:
+                    spans = ((ix - 1, ix + 1), (0, -1))
+                for a, b in spans:
+                    if b < a:
                         continue
-                    ddx = minimum_image(position[j, 0] - xi, length)
-                    ddy = minimum_image(position[j, 1] - yi, width)
-                    ddz = position[j, 2] - zi
-                    cut = radius[i] + radius[j] + skin
-                    if ddx * ddx + ddy * ddy + ddz * ddz < cut * cut:
-                        if fill:
-                            out_j[count] = j
-                        count += 1
+                    lo = np.searchsorted(sorted_keys, base + a, side="left")
+                    hi = np.searchsorted(sorted_keys, base + b, side="right")
+                    if hi > lo:
+                        ranges[c, m, 0] = lo
+                        ranges[c, m, 1] = hi
+                        m += 1
+        n_ranges[c] = m
+    return cell_of_sorted, ranges, n_ranges
+
+
+@jit
+def _visit_candidates(s, order, sorted_position, sorted_radius, sorted_fixed, cell_of_sorted, ranges, n_ranges,
+                      length, width, skin, out_j, fill):
+    """Count (fill = False) or write (fill = True) the partners j > i of grain i = order[s]; returns the count.
+
+    Candidates are read from the cell-sorted copies of position, radius and fixed (contiguous per range)."""
+    i = order[s]
+    c = cell_of_sorted[s]
+    xi = sorted_position[s, 0]
+    yi = sorted_position[s, 1]
+    zi = sorted_position[s, 2]
+    ri = sorted_radius[s]
+    fi = sorted_fixed[s]
+    count = 0
+    for m in range(n_ranges[c]):
+        for t in range(ranges[c, m, 0], ranges[c, m, 1]):
+            j = order[t]
+            if j <= i or (fi != 0 and sorted_fixed[t] != 0):
+                continue
+            ddx = minimum_image(sorted_position[t, 0] - xi, length)
+            ddy = minimum_image(sorted_position[t, 1] - yi, width)
+            ddz = sorted_position[t, 2] - zi
+            cut = ri + sorted_radius[t] + skin
+            if ddx * ddx + ddy * ddy + ddz * ddz < cut * cut:
+                if fill:
+                    out_j[count] = j
+                count += 1
     return count
 
 
 @jit_parallel
-def count_pairs(position, radius, fixed, order, sorted_keys, cell_size, nx, ny, length, width, skin, keys,
-                row_count):
+def count_pairs(order, sorted_position, sorted_radius, sorted_fixed, cell_of_sorted, ranges, n_ranges, length,
+                width, skin, row_count):
     """row_count[i] = number of partners j > i within r_i + r_j + skin (each iteration writes its own slot)."""
-    dummy = np.empty(0, dtype=np.int32)
-    for i in prange(position.shape[0]):
-        row_count[i] = _visit_candidates(i, position, radius, fixed, order, sorted_keys, cell_size, nx, ny,
-                                         length, width, skin, keys, dummy, False)
+    dummy = np.empty(0, dtype=np.int64)
+    for s in prange(order.shape[0]):
+        row_count[order[s]] = _visit_candidates(s, order, sorted_position, sorted_radius, sorted_fixed,
+                                                cell_of_sorted, ranges, n_ranges, length, width, skin, dummy,
+                                                False)
 
 
 @jit_parallel
-def fill_pairs(position, radius, fixed, order, sorted_keys, cell_size, nx, ny, length, width, skin, keys,
-               row_start, pair_j):
+def fill_pairs(order, sorted_position, sorted_radius, sorted_fixed, cell_of_sorted, ranges, n_ranges, length,
+               width, skin, row_start, pair_j):
     """Write each row's partners into pair_j[row_start[i]:row_start[i+1]], sorted by j."""
-    for i in prange(position.shape[0]):
-        start = row_start[i]
-        row = pair_j[start:row_start[i + 1]]
-        _visit_candidates(i, position, radius, fixed, order, sorted_keys, cell_size, nx, ny, length, width,
-                          skin, keys, row, True)
+    for s in prange(order.shape[0]):
+        i = order[s]
+        row = pair_j[row_start[i]:row_start[i + 1]]
+        _visit_candidates(s, order, sorted_position, sorted_radius, sorted_fixed, cell_of_sorted, ranges,
+                          n_ranges, length, width, skin, row, True)
         # insertion sort: rows are short (a few to a few tens of partners)
         for a in range(1, row.shape[0]):
             v = row[a]
@@ -213,14 +265,18 @@ class NeighborList:
         compute_cell_keys(pos, self.cell_size, self.nx, self.ny, self.length, self.width, self.keys)
         order = np.argsort(self.keys, kind="stable")
         sorted_keys = self.keys[order]
+        cell_of_sorted, ranges, n_ranges = cell_neighbor_ranges(sorted_keys, self.nx, self.ny)
+        sorted_position = pos[order]
+        sorted_radius = state.radius[order]
+        sorted_fixed = state.fixed[order]
         row_count = np.zeros(n, dtype=np.int64)
-        count_pairs(pos, state.radius, state.fixed, order, sorted_keys, self.cell_size, self.nx, self.ny,
-                    self.length, self.width, self.skin, self.keys, row_count)
+        count_pairs(order, sorted_position, sorted_radius, sorted_fixed, cell_of_sorted, ranges, n_ranges,
+                    self.length, self.width, self.skin, row_count)
         row_start = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(row_count, out=row_start[1:])
         pair_j = np.zeros(int(row_start[-1]), dtype=np.int64)
-        fill_pairs(pos, state.radius, state.fixed, order, sorted_keys, self.cell_size, self.nx, self.ny,
-                   self.length, self.width, self.skin, self.keys, row_start, pair_j)
+        fill_pairs(order, sorted_position, sorted_radius, sorted_fixed, cell_of_sorted, ranges, n_ranges,
+                   self.length, self.width, self.skin, row_start, pair_j)
         spring = np.zeros((pair_j.shape[0], 3))
         transfer_history(self.row_start, self.pair_j, self.spring, row_start, pair_j, spring)
         self.row_start, self.pair_j, self.spring = row_start, pair_j, spring
