@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 
 import pytest
 
@@ -43,3 +44,37 @@ def make_scene(bed_cache):
         return scene_from_dict(d)
 
     return factory
+
+
+def _named_on_command_line(config) -> set[str]:
+    """Node ids given as ``path::name[...]`` arguments, relative to the rootdir like ``item.nodeid``."""
+    named = set()
+    for arg in config.args:
+        path, sep, rest = str(arg).partition("::")
+        if sep:
+            try:
+                rel = Path(path).resolve().relative_to(config.rootpath).as_posix()
+            except ValueError:  # outside the rootdir: not one of ours
+                continue
+            named.add(f"{rel}::{rest}")
+    return named
+
+
+def pytest_collection_modifyitems(config, items):
+    """Deselect the stability matrix (marker ``extremes``) except its corners (``ci_corner``), unless the
+    ``-m`` expression names ``extremes`` or the test is named on the command line.
+
+    Done here and not by ``addopts = -m 'not extremes'``: a command-line ``-m`` replaces addopts, so
+    ``-m "not slow"`` used to bring back all 52 inner cells.
+    """
+    if "extremes" in (config.option.markexpr or ""):
+        return
+    named = _named_on_command_line(config)
+    keep, drop = [], []
+    for item in items:
+        inner_cell = item.get_closest_marker("extremes") and not item.get_closest_marker("ci_corner")
+        explicit = any(item.nodeid == n or item.nodeid.startswith(n + "[") for n in named)
+        (drop if inner_cell and not explicit else keep).append(item)
+    if drop:
+        config.hook.pytest_deselected(items=drop)
+        items[:] = keep

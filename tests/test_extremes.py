@@ -79,7 +79,9 @@ def _params():
         for Ga in GA_VALUES:
             for factor in (0.0, 2.0, 20.0):
                 theta = factor * theta_guess(s)
-                marks = [] if (s, Ga) in CI_CORNERS and factor != 2.0 else [pytest.mark.extremes]
+                marks = [pytest.mark.extremes]  # the whole matrix: -m extremes
+                if (s, Ga) in CI_CORNERS and factor != 2.0:
+                    marks.append(pytest.mark.ci_corner)  # also in the default run (tests/conftest.py)
                 out.append(pytest.param(s, Ga, theta, marks=marks, id=f"s{s:g}-Ga{Ga:g}-Th{theta:g}"))
     return out
 
