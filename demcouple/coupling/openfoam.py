@@ -29,10 +29,12 @@ written by ``exchange_format`` (a PyFoam round trip costs 20–80 ms per field, 
 """
 from __future__ import annotations
 
+import io
 import logging
 import os
 import shutil
 import subprocess
+import tarfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -695,9 +697,23 @@ class OpenFOAMFluid:
         """Nothing runs between calls; the case stays in RUN_DIR/CFD for inspection and resume."""
 
     def state_dict(self) -> dict[str, np.ndarray]:
-        """{"z_faces", "u"}: the grid (checked on load) and the last node velocities (empty before any solve)."""
-        return {"z_faces": self.z_faces.copy(),
-                "u": np.empty(0) if self.last_u is None else self.last_u.copy()}
+        """Everything the next call depends on, for a bit-identical resume.
+
+        "z_faces" (the grid, checked on load) and "u" (the last node velocities, empty before any solve); after
+        a solve also "case_time" and "case_files" (the case's latest time directory as an uncompressed tar,
+        uint8: U with w, p, the face flux phi and what simpleFoam restarts from), "nu_of" (the laminar ν_OF,
+        lowered in stiff beds), "calls", and for the x–z channel "u_equilibrium" (the last local-equilibrium
+        columns, the start of the next call).
+        """
+        d = {"z_faces": self.z_faces.copy(),
+             "u": np.empty(0) if self.last_u is None else self.last_u.copy()}
+        if self.last_u is not None:
+            t, tdir = self._latest()
+            d.update(case_time=np.array(t), case_files=_pack_directory(tdir), nu_of=np.array(self.nu_of),
+                     calls=np.array(self.calls))
+            if getattr(self, "_last_u_eq", None) is not None:
+                d["u_equilibrium"] = self._last_u_eq.copy()
+        return d
 
     def load_state_dict(self, d) -> None:
         faces = d.get("z_faces")
@@ -706,8 +722,25 @@ class OpenFOAMFluid:
             raise ValueError("checkpointed fluid grid differs from this backend's grid")
         u = np.asarray(d["u"], dtype=np.float64)
         self.last_u = None if u.size == 0 else u.copy()
-        self._u_case_stale = True   # restart OpenFOAM from the checkpointed profile, not the case's latest U
-        self._last_u_eq = None
+        self._last_u_eq = np.array(d["u_equilibrium"], dtype=np.float64) if "u_equilibrium" in d else None
+        if self.last_u is None or "case_files" not in d:
+            # no case in the state (none solved yet, or an old checkpoint): restart OpenFOAM from the
+            # checkpointed profile, not the case's latest U (the resume is then not bit-identical in 2D)
+            self._u_case_stale = True
+            return
+        # the case as it was at the checkpoint: time directories written after it (the run went on and was
+        # stopped) are dropped, the checkpoint's one is put back byte for byte
+        t_ckpt = float(d["case_time"])
+        for t, path in xf.time_directories(self.case_dir):
+            if t >= t_ckpt:
+                shutil.rmtree(path)
+        _unpack_directory(np.asarray(d["case_files"], dtype=np.uint8), self.case_dir)
+        self.calls = int(d["calls"])
+        nu_of = float(d["nu_of"])
+        if nu_of != self.nu_of or self._parsed("constant/transportProperties")["nu"] != nu_of:
+            self.nu_of = nu_of
+            self._edit("constant/transportProperties", {"nu": self.nu_of})
+        self._u_case_stale = False
 
 
 @dataclass
@@ -732,6 +765,29 @@ def set_entries(parsed, assignments: dict) -> None:
         for p in parents:
             node = node[p]
         node[last] = value
+
+
+def _pack_directory(folder: Path) -> np.ndarray:
+    """The files under ``folder`` (named from its own name down) as an uncompressed tar, a uint8 array."""
+    buf = io.BytesIO()
+    with tarfile.open(fileobj=buf, mode="w") as tar:
+        tar.add(folder, arcname=folder.name)
+    return np.frombuffer(buf.getvalue(), dtype=np.uint8).copy()
+
+
+def _unpack_directory(packed: np.ndarray, parent: Path) -> None:
+    """Write the folders and regular files of a ``_pack_directory`` tar under ``parent`` (nothing outside it)."""
+    root = Path(parent).resolve()
+    with tarfile.open(fileobj=io.BytesIO(packed.tobytes()), mode="r") as tar:
+        for member in tar.getmembers():
+            target = (root / member.name).resolve()
+            if root not in target.parents:
+                raise ValueError(f"checkpointed case file {member.name!r} lies outside {root}")
+            if member.isdir():
+                target.mkdir(parents=True, exist_ok=True)
+            elif member.isfile():
+                target.parent.mkdir(parents=True, exist_ok=True)
+                target.write_bytes(tar.extractfile(member).read())
 
 
 def _x_filter(a, width):

@@ -62,3 +62,52 @@ def test_bump_accelerates_the_flow_over_the_crest(tmp_path):
     top = prof.u[ic, -1] / prof.u[it, -1]
     assert 1.0 < top < (faces[-1] - zb[it]) / (faces[-1] - zb[ic])
     assert prof.change < 1e-3                                    # the calls have converged
+
+
+def _resume_inputs(faces, nx):
+    """A porous bed with a 1.5 d bump (the test above), per column; f = B ū_prev follows each column's u_prev."""
+    z = 0.5 * (faces[1:] + faces[:-1])
+    x = (np.arange(nx) + 0.5) * L / nx
+    zb = 5.0 + 1.5 * np.cos(np.pi * (x - L / 2) / L) ** 2
+    phi = 0.6 * 0.5 * (1.0 - np.tanh((z[None, :] - zb[:, None]) / 0.5))
+    B = 10.0 * 18.0 * NU * RHO_F * phi / (1.0 - phi) ** 3.1
+    return phi, B
+
+
+def test_channel_resume_from_its_state_is_bit_identical(tmp_path):
+    """Three calls in one backend against: one call, ``state_dict`` (the checkpoint), a second call with other
+    inputs (the run went on past the checkpoint and was killed, so the case's latest time directory is newer),
+    then a new backend on the same case, ``load_state_dict`` and calls 2 and 3. The calls stop at 150 SIMPLE
+    iterations (not converged), so everything OpenFOAM restarts from matters: U (with w), p, the face flux phi,
+    the laminar ν_OF (lowered in this stiff bed), and the last call's local-equilibrium columns (the start
+    u_eq + (u_prev − u_eq,prev)). Per-column closure (closure_filter 1): the x-mean closure over this resolved
+    bump diverges from the first call (u ~ 600 u*). Before the fix the first call after the resume differed
+    (the state held u only)."""
+    from demcouple.coupling.openfoam import OpenFOAMFluid
+    from demcouple.fluid.grid import make_grid
+
+    nx = 4
+    faces = make_grid(15.0, dz_fine=0.2, z_fine_top=8.0, stretch=1.15)
+    phi, B = _resume_inputs(faces, nx)
+
+    def backend(run_dir):
+        return OpenFOAMFluid.from_parameters(RHO_F, NU, TAU, faces, run_dir, nx=nx, lx=L, max_iterations=150,
+                                             residual=1e-14, closure_filter=1)
+
+    def call(of, scale=1.0):
+        u = of.last_u if of.last_u is not None else np.zeros((nx, faces.size))
+        return of.solve_2d(phi, scale * B * 0.5 * (u[:, 1:] + u[:, :-1]), scale * B)
+
+    ref = backend(tmp_path / "ref")
+    ref_u = [call(ref).u for _ in range(3)]
+    run = backend(tmp_path / "run")
+    call(run)
+    state = {k: np.array(v) for k, v in run.state_dict().items()}   # what the checkpoint stores
+    call(run, scale=1.3)                                             # past the checkpoint, then killed
+    again = backend(tmp_path / "run")
+    again.load_state_dict(state)
+    for i in (1, 2):
+        prof = call(again)
+        assert prof.iterations == 150
+        assert np.abs(prof.w).max() > 1e-6 * U_STAR                  # a real 2D flow
+        np.testing.assert_array_equal(prof.u, ref_u[i], err_msg=f"call {i + 1} after the resume")
