@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from demcouple.bed_lattice import glued_layer_shape
 from demcouple.dem.system import ContactParameters, DEMSystem
 from demcouple.state import Box, ParticleState
 
@@ -36,7 +37,8 @@ SETTLE_MIN_TIME = 10.0  # [sqrt(d/g~)]
 SETTLE_MAX_TIME = 400.0  # [sqrt(d/g~)]
 BED_FORMAT = "demcouple-bed-2"
 # every demcouple module that settling runs (what ``import demcouple.bed`` loads; tests/test_bed.py checks it)
-SETTLING_MODULES = ("demcouple", "demcouple._jit", "demcouple.state", "demcouple.bed", "demcouple.dem",
+SETTLING_MODULES = ("demcouple", "demcouple._jit", "demcouple.state", "demcouple.bed", "demcouple.bed_lattice",
+                    "demcouple.dem",
                     "demcouple.dem.contact_kernels", "demcouple.dem.contact_laws", "demcouple.dem.integrators",
                     "demcouple.dem.neighbors", "demcouple.dem.periodic", "demcouple.dem.system",
                     "demcouple.dem.timestep", "demcouple.dem.walls")
@@ -141,12 +143,12 @@ def draw_diameters(rng: np.random.Generator, n: int, polydispersity: float) -> n
 
 def glued_layer(rng, diameters_source, length: float, width: float, dims: str, polydispersity: float):
     """Rough bottom: grains touching the wall at random heights z = r + U(0, 0.2) and jittered positions."""
+    nx, ny = glued_layer_shape(length, width, dims)
     if dims == "quasi2d":
-        n = max(3, int(math.floor(length)))
+        n = nx
         x = (np.arange(n) + 0.5 + rng.uniform(-0.2, 0.2, n)) * (length / n)
         y = np.zeros(n)
     else:
-        nx, ny = max(3, int(math.floor(length))), max(2, int(math.floor(width)))
         gx, gy = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
         n = nx * ny
         x = (gx.ravel() + 0.5 + rng.uniform(-0.25, 0.25, n)) * (length / nx)

@@ -47,6 +47,7 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 
 from demcouple import constants as C
 from demcouple import material as _material
+from demcouple.bed_lattice import glued_layer_shape
 from demcouple.dem import timestep as _timestep
 
 __all__ = [
@@ -74,8 +75,24 @@ BED_PACKING_FRACTION_3D = 0.6  # [-] solid fraction of a settled polydisperse 3D
 DEFAULT_SKIN = 0.3  # [d] Verlet neighbour-list skin
 MIN_HEADROOM = 5.0  # [d] domain.height must exceed the estimated bed height by at least this
 DEFAULT_BED_CACHE = "~/.cache/demcouple/beds"
+# Periodic images: the contact kernels take the minimum image only, which finds every contact while each
+# period is at least twice the largest contact distance d_max = 1 + p (two of the largest grains).
+PERIODS_PER_CONTACT_DISTANCE = 2.0  # [-]
 
 _MATERIAL_CONSISTENCY_RTOL = 1e-9
+
+
+def quasi2d_width_range(polydispersity: float) -> tuple[float, float]:
+    """Range [lo, hi] [d] of the quasi-2D slab width W that holds one layer of grains of diameters (1 +- p) d.
+
+    The slab spreads each grain's volume over the width W: phi(z) = sum_i pi c_i^2/4 / (L W) with c_i the chord
+    of grain i at height z. Chords of touching grains do not overlap (sum c_i <= L) and c_i <= d_max = 1 + p, so
+    phi(z) <= pi d_max/(4 W): W >= lo = pi (1 + p)/4 keeps phi <= 1 everywhere (equality for a row of the largest
+    grains side by side, the fluid solver clips 1 - phi at mixing_length.PHI_FLOOR). A slab wider than the
+    largest grain, hi = 1 + p, holds space no grain reaches and room for a second layer: that is a 3d bed.
+    """
+    d_max = 1.0 + polydispersity
+    return math.pi * d_max / 4.0, d_max
 
 
 class SceneError(ValueError):
@@ -407,6 +424,18 @@ class Domain(_Section):
                    fix="the paper uses about 8.5")
         if self.n_particles is not None:
             _range(k("n_particles"), self.n_particles, 0, lo_open=True, meaning="the grain count")
+        # at least one mobile grain above the glued bottom layer (bed.settle has nothing to pour otherwise)
+        n_glued = self.n_glued
+        if self.n_particles is not None:
+            _range(k("n_particles"), self.n_particles, n_glued + 1,
+                   meaning=f"the grain count (the glued bottom layer takes {n_glued} grains)",
+                   fix="at least one mobile grain above it")
+        elif self.n_particles_resolved <= n_glued:
+            # N = round(bed_layers * grains per layer) > n_glued  <=>  bed_layers > (n_glued + 1/2)/per layer
+            _range(k("bed_layers"), self.bed_layers, (n_glued + 0.5) / self._grains_per_layer, lo_open=True,
+                   meaning=f"the bed thickness in layers (the glued bottom layer takes {n_glued} of the "
+                           f"{self.n_particles_resolved} grains)",
+                   fix="at least one mobile grain above it; or give domain.n_particles")
         _range(k("height"), self.height, self.bed_height_estimate + MIN_HEADROOM,
                meaning=f"the top wall height in d (bed height estimate {self.bed_height_estimate:.4g} d "
                        f"+ {MIN_HEADROOM:g} d headroom)",
@@ -418,13 +447,24 @@ class Domain(_Section):
         return self.length * self.width
 
     @property
+    def _grains_per_layer(self) -> float:
+        """Grains per layer of ``bed_layers`` (class docstring): length (quasi2d), 0.6 area/(pi/6) (3d)."""
+        if self.dims == "quasi2d":
+            return self.length
+        return self.area * BED_PACKING_FRACTION_3D / (math.pi / 6.0)
+
+    @property
     def n_particles_resolved(self) -> int:
         """The grain count: ``n_particles``, else from ``bed_layers`` (class docstring)."""
         if self.n_particles is not None:
             return int(self.n_particles)
-        if self.dims == "quasi2d":
-            return max(1, round(self.bed_layers * self.length))
-        return max(1, round(self.bed_layers * self.area * BED_PACKING_FRACTION_3D / (math.pi / 6.0)))
+        return max(1, round(self.bed_layers * self._grains_per_layer))
+
+    @property
+    def n_glued(self) -> int:
+        """Grains of the glued bottom layer (``glued_layer_shape``), part of ``n_particles_resolved``."""
+        n_x, n_y = glued_layer_shape(self.length, self.width, self.dims)
+        return n_x * n_y
 
     @property
     def bed_height_estimate(self) -> float:
@@ -782,6 +822,7 @@ class Scene:
                     raise _err(f"physics.{name}", given,
                                f"disagrees with {value!r} computed from [material]; remove physics.s, Ga and "
                                f"Theta when [material] is given (they are computed from it)")
+        self._check_periods_and_slab()
         if self.fluid.grid_top is None:
             object.__setattr__(self, "fluid", dataclasses.replace(self.fluid, grid_top=float(self.domain.height)))
         bed = self.domain.bed_height_estimate
@@ -798,6 +839,24 @@ class Scene:
             raise _err("numerics.dt", self.numerics.dt,
                        f"exceeds the stability limit {limit:.4g} of the stiffest contact; use dt <= "
                        f"{0.5 * limit:.3g} (half the limit) or dt = \"auto\"")
+
+    def _check_periods_and_slab(self) -> None:
+        """Every periodic length holds two contact distances; a quasi-2D slab holds one grain layer."""
+        dm, p = self.domain, self.physics.polydispersity
+        d_max = 1.0 + p
+        periods = [("length", dm.length)] + ([("width", dm.width)] if dm.dims == "3d" else [])
+        for name, value in periods:
+            _range(f"domain.{name}", value, PERIODS_PER_CONTACT_DISTANCE * d_max,
+                   meaning=f"the periodic {name} in d",
+                   fix=f"the contacts see one periodic image only, so each period must be at least twice the "
+                       f"largest contact distance 1 + physics.polydispersity = {d_max:g} d")
+        if dm.dims == "quasi2d":
+            lo, hi = quasi2d_width_range(p)
+            _range("domain.width", dm.width, lo, hi,
+                   meaning=f"the quasi-2D slab width in d for physics.polydispersity = {p:g}",
+                   fix="the slab holds one grain layer: below pi (1 + p)/4 a row of the largest grains fills a "
+                       "slice beyond phi = 1, above 1 + p it is wider than any grain (use dims = \"3d\"); "
+                       "the paper uses 1")
 
     # --- derived ---
     @property

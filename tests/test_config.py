@@ -296,3 +296,81 @@ def test_auto_stiffness_keeps_model_notes_value_at_low_u_star_and_raises_it_for_
     fixed = scene_from_dict({**BASE, "physics": {"s": 2000.0, "Ga": 5.0, "Theta": 0.05},
                              "numerics": {"stiffness": 1000.0}})
     assert fixed.stiffness == 1000.0
+
+
+# --- issue 10: scenes that passed validation and then crashed or ran wrongly --------------------------------
+def test_a_bed_without_a_mobile_grain_is_refused_at_load():
+    """Item 1: the glued bottom layer of a 10 d slab takes 10 grains; bed.settle raised a ValueError later."""
+    expect_error(with_(domain={"length": 10.0, "bed_layers": 1.0, "height": 50.0}), "domain.bed_layers", "> 1.05")
+    expect_error(with_(domain={"length": 10.0, "n_particles": 10, "height": 50.0}), "domain.n_particles", ">= 11")
+    smallest = scene_from_dict(with_(domain={"length": 10.0, "n_particles": 11, "height": 50.0})).domain
+    assert smallest.n_particles_resolved - smallest.n_glued == 1
+    assert scene_from_dict(with_(domain={"length": 10.0, "bed_layers": 1.06, "height": 50.0})).domain.n_particles_resolved == 11
+    # 3d: 10 x 4 glued grains, 0.6 x 40/(pi/6) = 45.8 grains per layer
+    expect_error(with_(domain={"dims": "3d", "length": 10.0, "width": 4.0, "bed_layers": 0.88, "height": 40.0}),
+                 "domain.bed_layers", "> 0.8835")
+
+
+@pytest.mark.parametrize("dims,length,width", [("quasi2d", 10.0, 1.0), ("quasi2d", 37.5, 1.0), ("3d", 10.0, 4.0),
+                                               ("3d", 7.3, 2.6), ("3d", 5.0, 12.0)])
+def test_the_glued_count_is_the_glued_layer_of_bed(dims, length, width):
+    import numpy as np
+
+    from demcouple.bed import glued_layer
+
+    position, _ = glued_layer(np.random.default_rng(1), None, length, width, dims, 0.2)
+    assert position.shape[0] == Domain(dims=dims, length=length, width=width, height=50.0).n_glued
+
+
+def test_cli_refuses_a_bed_without_a_mobile_grain_with_exit_2():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "demcouple", "check", str(ROOT / "examples" / "fluvial.toml"),
+                        "--set", "domain.length=10", "--set", "domain.bed_layers=1"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert len(r.stderr.strip().splitlines()) == 1 and "domain.bed_layers" in r.stderr and "1.05" in r.stderr
+
+
+def test_periodic_lengths_hold_two_contact_distances():
+    """Item 2: the kernels take one (the minimum) image: right while every period >= 2 d_max = 2 (1 + p)."""
+    expect_error(with_(domain={"dims": "3d", "length": 10.0, "width": 2.0}), "domain.width", ">= 2.4")
+    expect_error(with_(physics={"polydispersity": 0.4}, domain={"dims": "3d", "length": 10.0, "width": 2.7}),
+                 "domain.width", ">= 2.8")
+    assert scene_from_dict(with_(domain={"dims": "3d", "length": 10.0, "width": 2.4})).domain.periodic_width == 2.4
+    # the length is checked too; its own lower bound 5 d already exceeds 2 (1 + p) for every p in [0, 0.5)
+    assert 2.0 * (1.0 + 0.5) <= 5.0
+    expect_error(with_(domain={"length": 4.0}), "domain.length")
+
+
+def test_quasi2d_slab_width_has_the_range_of_one_grain_layer():
+    """Item 3: W in [pi (1 + p)/4, 1 + p]; phi and the drag density scale with 1/W."""
+    expect_error(with_(domain={"width": 0.9}), "domain.width", "[0.942478, 1.2]")
+    expect_error(with_(domain={"width": 1.3}), "domain.width", "[0.942478, 1.2]")
+    expect_error(with_(physics={"polydispersity": 0.3}), "domain.width", "physics.polydispersity = 0.3")
+    for width in (0.95, 1.0, 1.2):
+        assert scene_from_dict(with_(domain={"width": width})).domain.area == 100.0 * width
+    assert scene_from_dict(with_(physics={"polydispersity": 0.0}, domain={"width": 0.8})).domain.width == 0.8
+
+
+@pytest.mark.parametrize("polydispersity", [0.0, 0.2, 0.45])
+def test_the_slab_width_bound_keeps_phi_below_one(polydispersity):
+    """A row of the largest grains side by side, as the fluid coupling deposits it (exact sphere slices): phi of
+    the cell at their centres is pi d_max/(4 W) (up to the O(dz^2) cell average), 1 at the lower bound."""
+    import numpy as np
+
+    from demcouple.config import quasi2d_width_range
+    from demcouple.coupling.averaging import deposit_to_cells
+
+    lo, hi = quasi2d_width_range(polydispersity)
+    d_max = 1.0 + polydispersity
+    n, dz = 20, 1e-3
+    faces = np.concatenate([[0.0], np.arange(-5, 6) * dz + 2.0 + 0.5 * dz, [5.0]])
+    z = np.full(n, 2.0)
+    for width, below_one in ((lo, True), (0.97 * lo, False)):
+        phi, f, b = np.zeros(faces.size - 1), np.zeros(faces.size - 1), np.zeros(faces.size - 1)
+        deposit_to_cells(z, np.full(n, 0.5 * d_max), np.zeros(n), np.zeros(n), faces, n * d_max * width, phi, f, b)
+        assert phi.max() == pytest.approx(math.pi * d_max / (4.0 * width), rel=1e-6)
+        assert (phi.max() <= 1.0) == below_one
+    assert hi == d_max

@@ -25,7 +25,7 @@ HEIGHT = 1e6  # [d] the grain falls far from both walls (the bottom wall is at z
 
 def single_grain_scene(s, Ga, Theta=0.0):
     return scene_from_dict({"physics": {"s": s, "Ga": Ga, "Theta": Theta, "polydispersity": 0.2},
-                            "domain": {"dims": "quasi2d", "length": 10.0, "bed_layers": 1.0, "height": 50.0}})
+                            "domain": {"dims": "quasi2d", "length": 10.0, "bed_layers": 2.0, "height": 50.0}})
 
 
 class Grain:
