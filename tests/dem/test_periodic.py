@@ -125,3 +125,59 @@ def test_single_evaluation_across_the_boundary_equals_interior(dims, edge):
         np.testing.assert_allclose(f1, f0, rtol=0, atol=1e-11 * np.abs(f0).max())
         np.testing.assert_allclose(t1, t0, rtol=0, atol=1e-11 * np.abs(t0).max())
         np.testing.assert_allclose(x1, x0, rtol=0, atol=1e-15)
+
+
+DRIFT_SPEED = 4.0  # [sqrt(g~ d)] common velocity of the drifting copy: 0.004 d per step, a rebuild every ~12 steps
+
+
+@pytest.mark.parametrize("dims,edge", [("quasi2d", "x"), ("3d", "xy")])
+def test_contact_history_across_the_boundary_through_rebuilds(dims, edge):
+    """An oblique, spinning, frictional collision whose pair drifts across x = L (and y = W) while in contact,
+    with the neighbour list rebuilt during the contact (the pair's grains straddle the boundary at a rebuild):
+    the tangential spring is carried across the boundary and through every rebuild, so the forces equal
+    those of the same collision in its rest frame, whose list is not rebuilt during the contact (Galilean
+    invariance; the oracle).
+
+    Tolerance as for the whole collision above (1e-7 max|F|): the drifting copy's positions are rounded at
+    |x| up to L, those of the rest-frame copy near x = 8.
+    """
+    box = Box(20.0, 10.0 if dims == "3d" else 0.0, 50.0)
+    drift = np.array([DRIFT_SPEED, 0.5 * DRIFT_SPEED if "y" in edge else 0.0, 0.0])
+    rest_centre = np.array([8.0, 4.0 if dims == "3d" else 0.0, 5.0])
+    rest = pair_system(box, rest_centre, dims)
+    # the contact lasts steps 127-154 (measured): put the pair centre on the boundary at step 140
+    crossing = np.array([box.length, box.width if "y" in edge else rest_centre[1], rest_centre[2]])
+    moving = pair_system(box, crossing - drift * 140 * 1e-3, dims)
+    moving.state.velocity[:] += drift
+    moving.velocity_predicted[:] += drift
+    s0, s1 = rest.state, moving.state
+    rebuilds_in_contact_across = 0
+    spring_steps = 0
+    rest_builds_in_contact = set()
+    for _ in range(250):
+        builds = moving.neighbors.n_builds
+        rest.step()
+        moving.step()
+        scale = max(np.abs(s0.force).max(), 1e-300)
+        np.testing.assert_allclose(s1.force, s0.force, rtol=0, atol=1e-7 * scale)
+        np.testing.assert_allclose(s1.torque, s0.torque, rtol=0, atol=1e-7 * max(np.abs(s0.torque).max(), 1e-300))
+        assert rest.n_contacts() == moving.n_contacts()
+        _, _, spring0 = rest.neighbors.contact_history()
+        _, _, spring1 = moving.neighbors.contact_history()
+        assert spring0.shape == spring1.shape
+        if spring0.size:
+            np.testing.assert_allclose(spring1, spring0, rtol=0, atol=1e-7 * np.abs(spring0).max())  # as F_t = k_t spring
+        in_contact = moving.n_contacts() > 0
+        straddles = abs(s1.position[0, 0] - s1.position[1, 0]) > 0.5 * box.length
+        if "y" in edge:
+            straddles = straddles or abs(s1.position[0, 1] - s1.position[1, 1]) > 0.5 * box.width
+        if in_contact and spring0.size and np.abs(spring0).max() > 0.0:
+            spring_steps += 1
+            rest_builds_in_contact.add(rest.neighbors.n_builds)
+            if straddles and moving.neighbors.n_builds > builds:
+                rebuilds_in_contact_across += 1
+    assert len(rest_builds_in_contact) == 1  # the oracle's list is not rebuilt during the contact
+    assert spring_steps > 10  # a loaded tangential spring for a real contact
+    assert rebuilds_in_contact_across >= 1  # rebuilt while the loaded contact straddled the boundary
+    np.testing.assert_allclose(s1.velocity - drift, s0.velocity, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(s1.omega, s0.omega, rtol=0, atol=1e-10)
