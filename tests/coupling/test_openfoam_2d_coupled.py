@@ -11,6 +11,7 @@ Measured (default x-mean closure): 1.556 at 2 d, 1.125 at 6 d above the local be
 1.535, 1.147); ~25 s on the 2-core machine.
 """
 import numpy as np
+import pytest
 
 from openfoam_support import OPENFOAM_MARKS
 
@@ -67,3 +68,38 @@ def test_bump_accelerates_the_coupled_flow_over_its_crest(make_scene, tmp_path):
     print(f"crest speed-up at 2 d, 6 d above the local bed: {ratio[2.0]:.3f}, {ratio[6.0]:.3f}")
     assert 1.1 < ratio[2.0] < 2.5, ratio
     assert ratio[6.0] < ratio[2.0], ratio
+
+
+@pytest.mark.slow
+def test_coupled_channel_resume_is_bit_identical(make_scene, tmp_path):
+    """A coupled x–z run checkpointed at the first coupling boundary after t = 0.5 (t = 0.67), continued past it
+    (to t = 1.01) in the same folder, then resumed there from the checkpoint (the same CFD case, whose latest
+    time directory is now newer than the checkpoint) ends with the grains and u(x, z) of the uninterrupted run,
+    bit for bit. 300 SIMPLE iterations per call, so the calls are not converged and OpenFOAM's restart state
+    (w, p, phi, ν_OF, the last equilibrium columns) matters. Before the fix the first call after the resume
+    started from u_prev with the newer case's w and p: u(x, z) 0.047 apart. ~100 s on the 2-core machine."""
+    from demcouple.io.checkpoint import load_checkpoint, restore, save_checkpoint
+
+    scene = make_scene(domain={"length": 40.0, "bed_layers": 5.0, "height": 25.0},
+                       fluid={"backend": "openfoam", "coupling_interval": 300,
+                              "openfoam": {"dims": 2, "nx": 4, "n_cells": 40, "max_iterations": 300,
+                                           "bed_profile": "bump", "bump_height": 3.0, "bump_width": 20.0}})
+    bed, _, _ = prepare_bed(scene)
+
+    def new(run_dir):
+        run_dir.mkdir(exist_ok=True)
+        return Simulation(scene, make_state(scene, bed), run_dir)
+
+    ref = new(tmp_path / "ref")
+    ref.run(1.0)
+    half = new(tmp_path / "half")
+    half.run(0.5)
+    save_checkpoint(half)
+    half.run(0.75)
+    meta, arrays, _ = load_checkpoint(tmp_path / "half")
+    again = new(tmp_path / "half")
+    restore(again, meta, arrays)
+    again.run(1.0)
+    assert again.step == ref.step
+    np.testing.assert_array_equal(again.fluid_velocity_xz, ref.fluid_velocity_xz)
+    np.testing.assert_array_equal(again.state.position, ref.state.position)
