@@ -1,8 +1,10 @@
 """Command line: ``demcouple run | analyze | law | check``.
 
-Exit status: 0 done; 2 bad input (scene, run folder, checkpoint); 3 the run left what the model covers or the
-fluid solver failed (outputs so far intact and resumable); 130/143 interrupted by SIGINT/SIGTERM after a
-checkpoint (resume with ``--resume DIR``).
+Exit status (README, "Exit status"): 0 done; 1 a failure inside the program (one line on stderr says what failed
+and where the full traceback is: ``DIR/run.log``, or a file in the temporary directory before a run folder
+exists); 2 bad input (scene, run folder, checkpoint); 3 the run left what the model covers or the fluid solver
+failed (outputs so far intact and resumable); 130/143 interrupted by SIGINT/SIGTERM: after a checkpoint (resume
+with ``--resume DIR``), or during bed settling (nothing cached, nothing to resume).
 """
 from __future__ import annotations
 
@@ -12,10 +14,14 @@ import math
 import shutil
 import signal
 import sys
+import tempfile
+import traceback
 from pathlib import Path
 
+EXIT_FAILURE = 1
 EXIT_BAD_INPUT = 2
 EXIT_RUN_FAILED = 3
+EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}  # 128 + signal number, the shell's convention
 RUN_OUTPUTS = ("run.h5", "summary.json", "checkpoint.npz", "checkpoint.prev.npz", "scene.resolved.toml",
                "run.log", "vtk", "CFD")
 
@@ -23,6 +29,54 @@ RUN_OUTPUTS = ("run.h5", "summary.json", "checkpoint.npz", "checkpoint.prev.npz"
 def _error(message: str, status: int = EXIT_BAD_INPUT) -> int:
     print(f"demcouple: error: {message}", file=sys.stderr)
     return status
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _internal_error(exc: BaseException, what: str) -> int:
+    """One line on stderr (what failed, where the traceback is); the traceback into run.log (exit 1).
+
+    Before a run folder's log exists the traceback goes to a file in the temporary directory.
+    """
+    run_logs = [h for h in logging.getLogger().handlers if isinstance(h, logging.FileHandler)]
+    if run_logs:
+        where = run_logs[0].baseFilename
+        logging.getLogger("demcouple").error("%s failed", what, exc_info=exc,
+                                             extra={"stderr": False})
+    else:
+        with tempfile.NamedTemporaryFile("w", prefix="demcouple-traceback-", suffix=".log", delete=False) as f:
+            traceback.print_exception(exc, file=f)
+            where = f.name
+    print(f"demcouple: error: {what} failed ({_one_line(exc)}); full traceback in {where}", file=sys.stderr)
+    return EXIT_FAILURE
+
+
+class _StderrFilter(logging.Filter):
+    """Records marked ``extra={"stderr": False}`` go to run.log only."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return getattr(record, "stderr", True)
+
+
+class _StopRequest:
+    """Signal handler: records the first SIGINT/SIGTERM and forwards it to the simulation once there is one."""
+
+    def __init__(self):
+        self.reason: str | None = None
+        self.sim = None
+
+    def __call__(self, signum, frame) -> None:
+        self.reason = signal.Signals(signum).name
+        if self.sim is not None:
+            self.sim.stop_requested = self.reason
+
+    def attach(self, sim) -> None:
+        self.sim = sim
+        if self.reason:
+            sim.stop_requested = self.reason
 
 
 def _setup_logging(run_dir: Path, quiet: bool) -> None:
@@ -36,6 +90,7 @@ def _setup_logging(run_dir: Path, quiet: bool) -> None:
     sh = logging.StreamHandler(sys.stderr)
     sh.setLevel(logging.WARNING if quiet else logging.INFO)
     sh.setFormatter(logging.Formatter("%(message)s"))
+    sh.addFilter(_StderrFilter())
     root.addHandler(sh)
 
 
@@ -115,6 +170,20 @@ def cmd_run(args) -> int:
 
 
 def _run(scene, out: Path, resume: bool, args, log) -> int:
+    """Settle (or restore), build, run; every exit path says why on stderr (module docstring: exit status)."""
+    stop = _StopRequest()
+    old = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    stage = ["loading the kernels"]  # what is being done, for the one-line message of an unexpected failure
+    try:
+        return _run_stages(scene, out, resume, args, log, stop, stage)
+    except Exception as exc:
+        return _internal_error(exc, stage[0])
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
+
+def _run_stages(scene, out: Path, resume: bool, args, log, stop: _StopRequest, stage: list) -> int:
     if scene.numerics.threads != 1:  # must happen before the kernels are imported (demcouple._jit)
         import os
 
@@ -124,7 +193,7 @@ def _run(scene, out: Path, resume: bool, args, log) -> int:
         os.environ.setdefault("DEMCOUPLE_THREADS", str(threads))
         numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
 
-    from demcouple.bed import prepare_bed
+    from demcouple.bed import SETTLE_MAX_TIME, SettlingInterrupted, prepare_bed
     from demcouple.io.checkpoint import CheckpointError, load_checkpoint, restore, save_checkpoint
     from demcouple.progress import ProgressBar
     from demcouple.simulation import Simulation, SimulationError, make_state
@@ -132,6 +201,7 @@ def _run(scene, out: Path, resume: bool, args, log) -> int:
     _describe(scene, log)
     meta = arrays = None
     if resume:
+        stage[0] = "reading the checkpoint"
         try:
             meta, arrays, ck_path = load_checkpoint(out)
         except CheckpointError as exc:
@@ -141,41 +211,58 @@ def _run(scene, out: Path, resume: bool, args, log) -> int:
         bed = Bed(arrays["position"], arrays["radius"], arrays["fixed"], float("nan"))
         log.info("resuming from %s at t = %.3f (step %d)", ck_path.name, meta["time"], meta["step"])
     else:
-        settle_bar = ProgressBar(200.0, enabled=None if not args.quiet else False)
+        stage[0] = "preparing the bed"
+        settle_bar = None if args.quiet else ProgressBar(SETTLE_MAX_TIME)
 
         def report(t, ke):
-            settle_bar.update(t, extra=f"settling bed, mean KE {ke:.1e} m g d")
+            if settle_bar is not None:
+                settle_bar.update(t, extra=f"settling bed, mean KE {ke:.1e} m g d")
 
-        bed, cache, reused = prepare_bed(scene, progress=report)
-        settle_bar.close()
-        log.info("settled bed %s %s (mean KE per grain %.1e m g~ d, top at %.2f d)",
-                 "reused from" if reused else "prepared and cached in" if cache else "prepared (not cached)",
-                 cache or "", bed.kinetic_energy_per_grain, bed.top)
+        log.info("preparing the bed (cache %s)", scene.run.bed_cache_path if scene.run.settle else "off")
+        try:
+            bed, cache, reused = prepare_bed(scene, progress=report, stop=lambda: stop.reason)
+        except SettlingInterrupted as exc:
+            if settle_bar is not None:
+                settle_bar.close()
+            log.warning("%s; nothing was cached and the run has not started (nothing to resume): start it again "
+                        "with --force", exc)
+            return EXIT_SIGNAL[exc.reason]
+        if settle_bar is not None:
+            settle_bar.close()
+        if scene.run.settle:
+            log.info("settled bed %s %s (mean KE per grain %.1e m g~ d, top at %.2f d)",
+                     "reused from" if reused else "prepared and cached in", cache, bed.kinetic_energy_per_grain,
+                     bed.top)
+        else:
+            log.warning("run.settle = false: the run starts from the poured, unsettled grains (top at %.2f d)",
+                        bed.top)
         if bed.top > scene.domain.height - 5:
-            return _error(f"domain.height = {scene.domain.height:g}: the settled bed reaches {bed.top:.1f} d; "
-                          f"raise domain.height to at least {math.ceil(bed.top + 5)}")
+            return _error(f"domain.height = {scene.domain.height:g}: the {'settled' if scene.run.settle else 'poured'}"
+                          f" bed reaches {bed.top:.1f} d; raise domain.height to at least {math.ceil(bed.top + 5)}")
+    stage[0] = "building the simulation"
     try:
         sim = Simulation(scene, make_state(scene, bed), out)
     except Exception as exc:  # fluid backend construction (OpenFOAM missing, ...)
-        return _fluid_error(exc, log)
+        if _fluid_error(exc, log) == EXIT_RUN_FAILED:
+            return EXIT_RUN_FAILED
+        raise
+    stop.attach(sim)
     log.info("active forces: %s", sim.active_forces())
     if resume:
+        stage[0] = "restoring the checkpoint"
         try:
             restore(sim, meta, arrays)
         except CheckpointError as exc:
             return _error(str(exc))
     from demcouple.io.hdf5 import RunFileError
 
+    stage[0] = "opening the outputs"
     try:
         sim.open_outputs(counts=meta["counts"] if resume else None)
     except RunFileError as exc:  # run.h5 missing, unreadable, short, or still being written by another run
         return _error(str(exc))
-    sim.progress = ProgressBar(scene.run.duration, enabled=False if args.quiet else None)
-
-    def on_signal(signum, frame):
-        sim.stop_requested = signal.Signals(signum).name
-
-    old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    sim.progress = None if args.quiet else ProgressBar(scene.run.duration)
+    stage[0] = "the run"
     status = 0
     reason = None
     try:
@@ -185,18 +272,19 @@ def _run(scene, out: Path, resume: bool, args, log) -> int:
         status = EXIT_RUN_FAILED
     except Exception as exc:
         status = _fluid_error(exc, log)
-        if status == 1:
-            raise
+        if status == EXIT_FAILURE:
+            status = _internal_error(exc, "the run")
     finally:
-        for sig, handler in old.items():
-            signal.signal(sig, handler)
-        sim.progress.close()
+        if sim.progress is not None:
+            sim.progress.close()
+        stage[0] = "writing summary.json"
         summary = sim.write_summary(reason)
+        stage[0] = "closing the outputs"
         sim.close()
-    if reason in ("SIGINT", "SIGTERM"):
+    if reason in EXIT_SIGNAL:
         log.warning("interrupted by %s at t = %.3f; checkpoint written: resume with 'demcouple run --resume %s'",
                     reason, sim.time, out)
-        return 130 if reason == "SIGINT" else 143
+        return EXIT_SIGNAL[reason]
     if status == 0:
         _print_summary(summary, out)
     return status
@@ -213,7 +301,7 @@ def _fluid_error(exc, log) -> int:
         log.error("the grain state and outputs up to the last checkpoint are intact; fix the cause and resume "
                   "with --resume")
         return EXIT_RUN_FAILED
-    return 1
+    return EXIT_FAILURE
 
 
 def _print_summary(summary: dict, out: Path) -> None:
@@ -254,7 +342,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
     r.add_argument("--force", action="store_true", help="overwrite a run folder that already holds a run")
     r.add_argument("--fluid", choices=("builtin", "openfoam", "none"), help="override fluid.backend")
-    r.add_argument("--quiet", action="store_true", help="no progress bar, warnings only")
+    r.add_argument("--quiet", action="store_true", help="no progress bar, warnings and errors only")
     r.set_defaults(func=cmd_run)
     c = sub.add_parser("check", help="validate a scene and print it fully resolved")
     c.add_argument("scene")
@@ -268,14 +356,38 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class _Interrupted(BaseException):
+    """SIGINT/SIGTERM outside a simulation (start-up, analysis): ends the command with its exit status."""
+
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason
+
+
+def _raise_interrupted(signum, frame) -> None:
+    raise _Interrupted(signal.Signals(signum).name)
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] in ("analyze", "law"):
-        from postprocess.cli import analyze_main, law_main
+    old = {sig: signal.signal(sig, _raise_interrupted) for sig in (signal.SIGINT, signal.SIGTERM)}
+    command = argv[0] if argv else "demcouple"
+    try:
+        if command in ("analyze", "law"):
+            from postprocess.cli import analyze_main, law_main
 
-        return (analyze_main if argv[0] == "analyze" else law_main)(argv[1:])
-    args = build_parser().parse_args(argv)
-    return args.func(args)
+            return (analyze_main if command == "analyze" else law_main)(argv[1:])
+        args = build_parser().parse_args(argv)
+        return args.func(args)
+    except _Interrupted as exc:
+        what = "before the simulation started (no checkpoint, nothing to resume)" if command == "run" else ""
+        print(f"demcouple: 'demcouple {command}' interrupted by {exc.reason} {what}".rstrip(), file=sys.stderr)
+        return EXIT_SIGNAL[exc.reason]
+    except Exception as exc:
+        return _internal_error(exc, f"'demcouple {command}'")
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

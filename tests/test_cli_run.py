@@ -3,6 +3,7 @@ refusing to overwrite a run folder without --force."""
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 import tomllib
@@ -138,3 +139,89 @@ def test_existing_run_folder_needs_force(finished, options, tmp_path):
 def test_resume_of_a_folder_that_is_no_run(tmp_path):
     assert_one_line_error(cli("run", "--resume", tmp_path), "scene.resolved.toml")
     assert_one_line_error(cli("run", SCENE, "--resume", tmp_path), "--resume")
+
+
+# ---------------------------------------------------------------- exit status 1 and signals during settling
+# (0: test_run_folder_contents; 2: the one-line error tests above; 130/143 during a run:
+# tests/io/test_checkpoint.py::test_signal_checkpoints_and_resumes_bit_identical)
+def cli_with_failure(target, *args, timeout=240):
+    """``demcouple`` with ``target`` ("module:Class.method" or "module:function") replaced by one that raises."""
+    module, name = target.split(":")
+    owner, _, attr = name.rpartition(".")
+    code = (f"import sys, importlib\nm = importlib.import_module({module!r})\nowner = getattr(m, {owner!r}) "
+            f"if {owner!r} else m\ndef boom(*a, **k):\n    raise RuntimeError('injected failure\\nsecond line')\n"
+            f"setattr(owner, {attr!r}, boom)\nfrom demcouple.cli import main\nsys.exit(main(sys.argv[1:]))\n")
+    return subprocess.run([sys.executable, "-c", code, *map(str, args)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def one_error_line(r) -> str:
+    assert "Traceback" not in r.stderr, r.stderr
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, r.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize("target, what", [
+    ("demcouple.bed:prepare_bed", "preparing the bed"),
+    ("demcouple.simulation:Simulation.__init__", "building the simulation"),
+    ("demcouple.simulation:Simulation.run", "the run"),
+])
+def test_failure_inside_the_run_is_exit_1_with_one_line(target, what, options, tmp_path):
+    out = tmp_path / "run"
+    r = cli_with_failure(target, "run", SCENE, "--out", out, *options)
+    assert r.returncode == 1, (r.returncode, r.stderr)
+    line = one_error_line(r)
+    assert line.startswith(f"demcouple: error: {what} failed (RuntimeError: injected failure second line)"), line
+    assert line.endswith(f"full traceback in {out / 'run.log'}"), line
+    log = (out / "run.log").read_text()
+    assert "Traceback (most recent call last)" in log and "RuntimeError: injected failure" in log
+
+
+def test_failure_before_the_run_folder_exists_names_a_traceback_file(tmp_path):
+    r = cli_with_failure("demcouple.config:load_scene", "run", SCENE, "--out", tmp_path / "run", "--quiet")
+    assert r.returncode == 1, (r.returncode, r.stderr)
+    line = one_error_line(r)
+    assert line.startswith("demcouple: error: 'demcouple run' failed (RuntimeError: injected failure"), line
+    where = Path(line.rsplit("full traceback in ", 1)[1])
+    try:
+        assert "Traceback (most recent call last)" in where.read_text()
+    finally:
+        where.unlink()
+
+
+def _wait_for_line(proc, path, text, timeout=180):
+    import time
+
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if proc.poll() is not None:
+            pytest.fail(f"demcouple ended (status {proc.returncode}) before '{text}': {proc.stderr.read()}")
+        if path.exists() and text in path.read_text():
+            return
+        time.sleep(0.02)
+    proc.kill()
+    pytest.fail(f"timed out waiting for '{text}' in {path}")
+
+
+@pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"])
+def test_signal_while_settling_says_so_and_caches_nothing(sig, status, tmp_path):
+    """A fresh cache and a 60 d bed (~10 s of settling): the signal arrives while the bed settles."""
+    out, cache = tmp_path / "run", tmp_path / "beds"
+    proc = subprocess.Popen([sys.executable, "-m", "demcouple", "run", str(SCENE), "--out", str(out), "--quiet",
+                             "--set", "domain.length=60", "--set", f"run.bed_cache={cache}"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_for_line(proc, out / "run.log", "preparing the bed")
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == status, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert f"bed settling interrupted by {sig.name}" in lines[0] and "--force" in lines[0], lines[0]
+    assert not cache.exists() or list(cache.iterdir()) == []  # no bed, no half-written temporary file
+    assert not (out / "checkpoint.npz").exists() and not (out / "run.h5").exists()
+    assert "settled bed" not in (out / "run.log").read_text()
