@@ -249,3 +249,30 @@ def test_coupled_fluvial_run_follows_the_builtin_trajectory(tmp_path):
     assert dq[t <= 1.5].max() < 1e-6 * qb.max()
     assert dq[t <= 3.0].max() < 0.01 * qb.max()
     assert so.fluid.runs == calls.size                   # one OpenFOAM run per call (the prediction holds)
+
+
+def test_column_resume_from_its_state_is_bit_identical(faces, tmp_path):
+    """The 1D column resumed from ``state_dict`` after a call past the checkpoint (with a stiffer bed, which
+    lowers the laminar ν_OF further) continues bit for bit: the state holds ν_OF (k = Γ − ν_OF) and the case's
+    latest time directory. Before the fix the resumed backend derived ν_OF afresh from the next call and its
+    profiles differed in the last bits."""
+    from demcouple.coupling.openfoam import OpenFOAMFluid
+
+    z = 0.5 * (faces[1:] + faces[:-1])
+    phi = 0.6 * 0.5 * (1.0 - np.tanh((z - 5.0) / 0.5))
+    B = 10.0 * 18.0 * NU * RHO_F * phi / (1.0 - phi) ** 3.1
+
+    def call(of, scale=1.0):
+        u = of.last_u if of.last_u is not None else np.zeros(faces.size)
+        return of.solve(phi, scale * B * 0.5 * (u[1:] + u[:-1]), scale * B)
+
+    ref = OpenFOAMFluid.from_parameters(RHO_F, NU, TAU, faces, tmp_path / "ref")
+    ref_u = [call(ref, s).u for s in (1.0, 0.5, 0.5)]
+    run = OpenFOAMFluid.from_parameters(RHO_F, NU, TAU, faces, tmp_path / "run")
+    call(run)
+    state = {k: np.array(v) for k, v in run.state_dict().items()}
+    call(run, scale=3.0)                          # past the checkpoint, then killed
+    again = OpenFOAMFluid.from_parameters(RHO_F, NU, TAU, faces, tmp_path / "run")
+    again.load_state_dict(state)
+    for i in (1, 2):
+        np.testing.assert_array_equal(call(again, 0.5).u, ref_u[i], err_msg=f"call {i + 1} after the resume")
