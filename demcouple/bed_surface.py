@@ -2,15 +2,30 @@
 elevation"). Shared by the simulation's summary (profiles summed during the run, profile_sums.py) and by
 ``postprocess`` (profiles from snapshots or from run.h5), so both use one rule.
 
+``bed_surface_from_rows`` is the whole rule on the rows of ``/profiles_onthefly`` (select the rows of a window,
+average, merge the rarefied boxes, ``reference_height``, ``load_above``, blocked error): summary.json's z_r and
+M* and ``demcouple analyze``'s are this function on the same rows, so they agree by construction.
+
 Pure NumPy on small arrays (one value per box); no kernels.
 """
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
+
+from demcouple.statistics import block_average
 
 ZR_WINDOW = 0.25  # [d] half-width of the local line fit that gives d<v_x>/dz for z_r
 PHI_DENSE = 0.1  # boxes with phi below this are rarefied and get merged (as postprocess.profiles.BinningRule)
 MIN_COUNT = 100  # grain samples per merged rarefied box (as BinningRule.min_count)
+# [sqrt(d/g~)] grain samples of profile rows count as independent this often when rarefied boxes are merged
+# (the snapshot interval MIN_COUNT was chosen for)
+DECORRELATION_TIME = 0.5
+MIN_ROWS = 4  # profile rows a window needs before z_r is computed from it
+# the /profiles_onthefly fields the rule reads (besides "t", "t_start", "n_samples", "edges")
+ROW_FIELDS = ("count", "phi", "rho_phi_vx", "rho_phi_vz", "rho_phi_vzvz", "P_con_zz")
 
 
 def reference_height(z, dz, phi, vx, p_zz, occupied, window: float = ZR_WINDOW) -> float:
@@ -105,3 +120,73 @@ def merged_means(group, dz, values):
     n = int(group.max()) + 1
     return np.bincount(group, weights=np.asarray(values, float) * dz, minlength=n) / \
         np.bincount(group, weights=dz, minlength=n)
+
+
+@dataclass(frozen=True)
+class BedSurface:
+    """z_r [d] and M* = ∫_{z_r}^top φ dz of a window of profile rows (``bed_surface_from_rows``); ``load`` (n_rows,)
+    is M* of each row (the series behind ``M_star_err``), ``rows`` their indices, ``t_from``/``t_to`` the window
+    they cover."""
+
+    z_r: float
+    M_star: float
+    M_star_err: float
+    load: np.ndarray
+    rows: np.ndarray
+    t_from: float
+    t_to: float
+
+
+def rows_in_window(rows: dict, t_from: float = -math.inf, t_to: float = math.inf) -> np.ndarray:
+    """Indices of the profile rows whose interval lies inside [t_from, t_to] (a row partly before t_from is left
+    out) and that hold samples; times compared with a relative tolerance of 1e-6."""
+    t, t0 = np.asarray(rows["t"], float), np.asarray(rows["t_start"], float)
+    tol = 1e-6 * max(1.0, float(np.max(np.abs(t)))) if t.size else 0.0
+    return np.nonzero((t0 >= t_from - tol) & (t <= t_to + tol) & (np.asarray(rows["n_samples"]) > 0))[0]
+
+
+def surface_boxes(edges, mean: dict, span: float, decorrelation_time: float = DECORRELATION_TIME):
+    """The z_r inputs on merged boxes from window means of the row fields ``ROW_FIELDS`` on ``edges``:
+    rarefied boxes merged (``merge_rarefied``, grain samples counted as independent every ``decorrelation_time``
+    over the window length ``span``), densities dz-weighted over the merged boxes, <v> = ρp φ<v>/φ and
+    P_zz = P_con_zz + ρp φ<v_z v_z> − ρp φ<v_z>² (contact + kinetic, fluctuations) formed from the merged moments.
+    Returns (z, dz, phi, vx, p_zz, occupied) for ``reference_height``."""
+    edges = np.asarray(edges, float)
+    span = max(float(span), decorrelation_time)
+    merged, group = merge_rarefied(edges, mean["phi"], np.asarray(mean["count"], float) * span / decorrelation_time)
+    dz = np.diff(edges)
+    m = {k: merged_means(group, dz, mean[k]) for k in ROW_FIELDS}
+    phi = m["phi"]  # rho_p phi (rho_p = 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        vx = np.where(phi > 0, m["rho_phi_vx"] / phi, 0.0)
+        vz = np.where(phi > 0, m["rho_phi_vz"] / phi, 0.0)
+    p_zz = m["P_con_zz"] + m["rho_phi_vzvz"] - phi * vz * vz
+    return 0.5 * (merged[1:] + merged[:-1]), np.diff(merged), phi, vx, p_zz, m["count"] > 0
+
+
+def bed_surface_from_rows(rows: dict, t_from: float = -math.inf, t_to: float = math.inf,
+                          window: float = ZR_WINDOW, decorrelation_time: float = DECORRELATION_TIME,
+                          min_rows: int = MIN_ROWS) -> BedSurface | None:
+    """z_r and M* of the profile rows ``rows`` (the dict of ``RunFileWriter.profile_rows`` or
+    ``RunData.onthefly_rows``: "t", "t_start", "n_samples", "edges" and ``ROW_FIELDS``) inside [t_from, t_to].
+
+    The window mean of each field weights the rows by their sample counts; z_r = ``reference_height`` of
+    ``surface_boxes``; M* = the same weighted mean of each row's ``load_above``, its standard error from
+    ``statistics.block_average`` of the rows (16 or more; else the naive error). None when the window holds
+    fewer than ``min_rows`` rows or z_r is not finite (no shear in the window)."""
+    sel = rows_in_window(rows, t_from, t_to)
+    if sel.size < min_rows:
+        return None
+    w = np.asarray(rows["n_samples"], float)[sel]
+    mean = {k: w @ np.asarray(rows[k], float)[sel] / w.sum() for k in ROW_FIELDS}
+    t, t0 = np.asarray(rows["t"], float)[sel], np.asarray(rows["t_start"], float)[sel]
+    z_r = reference_height(*surface_boxes(rows["edges"], mean, float(t[-1] - t0[0]), decorrelation_time), window)
+    if not math.isfinite(z_r):
+        return None
+    load = load_above(rows["edges"], np.asarray(rows["phi"], float)[sel], z_r)
+    if load.size >= 16:
+        err = float(block_average(load).std_error)
+    else:
+        err = float(load.std() / math.sqrt(load.size))
+    return BedSurface(z_r=z_r, M_star=float(w @ load / w.sum()), M_star_err=err, load=load, rows=sel,
+                      t_from=float(t0[0]), t_to=float(t[-1]))

@@ -13,7 +13,7 @@ import numpy as np
 from demcouple import __version__
 from demcouple.coupling.averaging import (deposit_to_cells, deposit_to_columns, interpolate_velocity,
                                           interpolate_velocity_xz)
-from demcouple.bed_surface import load_above, merge_rarefied, merged_means, reference_height
+from demcouple.bed_surface import DECORRELATION_TIME, ROW_FIELDS, bed_surface_from_rows  # noqa: F401
 from demcouple.coupling.backends import FluidProfile, make_fluid_backend
 from demcouple.coupling.fluid_forces import apply_drag
 from demcouple.diagnostics import symmetric_power_sums
@@ -30,7 +30,6 @@ OVERLAP_WARNING = 0.05  # [d] overlaps above this are logged (issue 3: the maxim
 OVERLAP_ERROR = 0.2  # [d] overlaps above this mean the contacts are far too soft: stop with a clear error
 STEADY_CHECK_INTERVAL = 5.0  # [sqrt(d/g~)] how often the steady-state detector looks at Q(t), M(t)
 BED_SURFACE_FRACTION = 0.5  # provisional bed surface: highest height where phi >= this * max(phi)
-DECORRELATION_TIME = 0.5  # [sqrt(d/g~)] grain samples of profile rows count as independent this often (z_r)
 
 
 class SimulationError(RuntimeError):
@@ -472,35 +471,15 @@ class Simulation:
         """Replace the provisional M* of ``out`` by the paper's: M* = ∫_{z_r}^top φ dz with z_r the maximum of
         P_zz d<v_x>/dz (bed_surface.py) of the on-the-fly profiles (profile_sums.py) averaged over the rows from
         ``t_from``; M*(t) per row gives the block error. Keeps ``M_star_provisional``. No-op without rows."""
-        names = ("count", "phi", "rho_phi_vx", "rho_phi_vz", "rho_phi_vzvz", "P_con_zz")
-        rows = self.writer.profile_rows(names) if self.writer is not None else None
+        rows = self.writer.profile_rows(ROW_FIELDS) if self.writer is not None else None
         if rows is None:
             return
-        sel = np.nonzero(rows["t_start"] >= t_from - 1e-9)[0]
-        if sel.size < 4:
+        surface = bed_surface_from_rows(rows, t_from)  # the rule `demcouple analyze` applies to the same rows
+        if surface is None:
             return
-        w = rows["n_samples"][sel].astype(float)
-        mean = {k: w @ rows[k][sel] / w.sum() for k in names}
-        edges = rows["edges"]
-        # rarefied boxes merged as postprocess does for snapshots: grain samples counted as independent every
-        # DECORRELATION_TIME (the snapshot interval its min_count was chosen for)
-        span = float(rows["t"][sel][-1] - rows["t_start"][sel][0])
-        merged, group = merge_rarefied(edges, mean["phi"], mean["count"] * span / DECORRELATION_TIME)
-        dz = np.diff(edges)
-        m = {k: merged_means(group, dz, v) for k, v in mean.items()}
-        phi = m["phi"]  # rho_p phi (rho_p = 1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            vx = np.where(phi > 0, m["rho_phi_vx"] / phi, 0.0)
-            vz = np.where(phi > 0, m["rho_phi_vz"] / phi, 0.0)
-        p_zz = m["P_con_zz"] + m["rho_phi_vzvz"] - phi * vz * vz  # contact + kinetic (fluctuations)
-        z_r = reference_height(0.5 * (merged[1:] + merged[:-1]), np.diff(merged), phi, vx, p_zz, m["count"] > 0)
-        if not math.isfinite(z_r):
-            return
-        load = load_above(edges, rows["phi"][sel], z_r)
+        z_r = surface.z_r
         out["M_star_provisional"], out["M_star_provisional_err"] = out["M_star"], out["M_star_err"]
-        ba = block_average(load) if load.size >= 16 else None
-        out["M_star"] = float(w @ load / w.sum())
-        out["M_star_err"] = float(ba.std_error) if ba is not None else float(load.std() / math.sqrt(load.size))
+        out["M_star"], out["M_star_err"] = surface.M_star, surface.M_star_err
         out["z_r"] = z_r
         out["bed_surface_criterion"] = ("z_r = height of the maximum of P_zz d<v_x>/dz (paper, supplement) of the "
                                         f"on-the-fly profiles over t >= {t_from:.4g}; M* = integral of phi above "

@@ -21,10 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from demcouple.bed_surface import DECORRELATION_TIME, rows_in_window, surface_boxes  # the one z_r rule
+
 __all__ = ["OnTheFlyProfiles", "onthefly_profiles", "onthefly_blocks", "momentum_balance_forms", "select_rows",
            "merged_for_zr", "DECORRELATION_TIME"]
-
-DECORRELATION_TIME = 0.5  # [sqrt(d/g~)] grain samples of the rows count as independent this often (z_r boxes)
 
 _VECTOR = {"rho_phi_v": ("rho_phi_vx", None, "rho_phi_vz"), "f": ("f_x", None, "f_z"),
            "load": ("load_x", None, "load_z"), "load_am": ("load_am_x", None, "load_am_z"),
@@ -71,9 +71,7 @@ class OnTheFlyProfiles:
 
 def select_rows(rows: dict, t_from: float = -math.inf, t_to: float = math.inf) -> np.ndarray:
     """Indices of the rows whose interval lies inside [t_from, t_to] (a row partly before t_from is left out)."""
-    t, t0 = np.asarray(rows["t"]), np.asarray(rows["t_start"])
-    tol = 1e-6 * max(1.0, float(np.max(np.abs(t)))) if t.size else 0.0
-    return np.nonzero((t0 >= t_from - tol) & (t <= t_to + tol) & (np.asarray(rows["n_samples"]) > 0))[0]
+    return rows_in_window(rows, t_from, t_to)
 
 
 def _mean(rows: dict, name: str, w: np.ndarray, idx: np.ndarray) -> np.ndarray:
@@ -163,25 +161,16 @@ def momentum_balance_forms(prof: OnTheFlyProfiles, added_mass_ratio: float) -> d
 def merged_for_zr(prof: OnTheFlyProfiles, decorrelation_time: float = DECORRELATION_TIME):
     """The on-the-fly profiles on boxes merged in rarefied regions as the snapshot profiles are
     (``profiles.make_edges`` "merge": phi < 0.1 boxes joined until they hold 100 grain samples), with the grain
-    samples counted as independent every ``decorrelation_time`` (the snapshot interval that rule was chosen for;
-    the same rule as ``demcouple.simulation``'s summary z_r). On the run's 0.05 d boxes the dilute layer of a
+    samples counted as independent every ``decorrelation_time`` (the snapshot interval that rule was chosen for):
+    ``demcouple.bed_surface.surface_boxes`` of the profile's moments. ``demcouple.bed_surface.bed_surface_from_rows``
+    (summary.json's and ``analyze``'s z_r) applies the same function to the raw row means. On the run's 0.05 d boxes the dilute layer of a
     saltation run holds ~0.03 grains per box and <v_x> is noisy box to box.
 
     Returns (z, dz, phi, vx, P_zz, occupied), arrays on the merged boxes, for ``demcouple.bed_surface``.
     Densities are dz-weighted means of the box densities; <v_x> and the kinetic stress are formed from the merged
     moments (P_zz = P_con_zz + rho_p phi <v_z v_z> - rho_p phi <v_z>^2).
     """
-    from demcouple.bed_surface import merge_rarefied, merged_means
-
-    span = max(prof.t_end - prof.t_start, decorrelation_time)
-    merged, group = merge_rarefied(prof.edges, prof.phi, prof.count * span / decorrelation_time)
     mvz = prof.phi * prof.vel[:, 2]
-    fields = {"phi": prof.phi, "mvx": prof.phi * prof.vel[:, 0], "mvz": mvz,
-              "mvzvz": prof.P_kin[:, 2, 2] + mvz * prof.vel[:, 2], "pcon": prof.P_con[:, 2, 2], "count": prof.count}
-    m = {k: merged_means(group, prof.dz, v) for k, v in fields.items()}
-    phi = m["phi"]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        vx = np.where(phi > 0, m["mvx"] / phi, 0.0)
-        vz = np.where(phi > 0, m["mvz"] / phi, 0.0)
-    dz = np.diff(merged)
-    return 0.5 * (merged[1:] + merged[:-1]), dz, phi, vx, m["pcon"] + m["mvzvz"] - phi * vz * vz, m["count"] > 0
+    mean = {"count": prof.count, "phi": prof.phi, "rho_phi_vx": prof.phi * prof.vel[:, 0], "rho_phi_vz": mvz,
+            "rho_phi_vzvz": prof.P_kin[:, 2, 2] + mvz * prof.vel[:, 2], "P_con_zz": prof.P_con[:, 2, 2]}
+    return surface_boxes(prof.edges, mean, prof.t_end - prof.t_start, decorrelation_time)

@@ -42,29 +42,33 @@ def test_load_above_integrates_phi_above_z_r():
     assert load_above(edges, phi[0], -1.0) == pytest.approx(np.sum(phi[0] * np.diff(edges)))
 
 
-def test_summary_M_star_is_the_z_r_load_of_postprocess(tmp_path):
-    """A short steady fluvial run: summary.json's M* (z_r from the on-the-fly profiles) equals `demcouple
-    analyze`'s M* (z_r from the snapshots, grains centred above it) within 3 combined standard errors, and
-    both z_r within one 0.05 d box; the provisional M* (fluid-cell rule) differs (measured 0.211 vs 0.140)."""
+def test_summary_M_star_and_z_r_are_those_of_analyze(tmp_path):
+    """summary.json's z_r and M* (with its error) and ``demcouple analyze``'s (transport.json) are one number
+    each: both are ``bed_surface_from_rows`` of the same /profiles_onthefly rows (the analysis window starts at
+    summary.json's ``steady_from``, the snapshot interval divides the row interval), so they agree exactly,
+    on any CPU. (Before, analyze took z_r from the snapshots: summary M* 0.149 against analyze 0.104 on one
+    machine, issue 10 item 25.) A short run suffices: nothing here needs a steady state. The snapshot rule's
+    own z_r and M* stay in transport.json (``z_r_snapshots``, ``M_star_snapshots``); how close the two rules
+    are is a physics check with an ensemble margin (tests/postprocess/test_real_run.py)."""
     import subprocess
     import sys
 
+    from postprocess.cli import analyze_main
+
     run = tmp_path / "run"
     cmd = [sys.executable, "-m", "demcouple", "run", "examples/fluvial.toml", "--out", str(run), "--quiet",
-           "--set", "domain.length=20", "--set", "run.duration=60", "--set", f"run.bed_cache={tmp_path / 'beds'}",
-           "--set", "run.vtk_interval=0", "--set", "run.snapshot_interval=0.2"]
+           "--set", "domain.length=20", "--set", "run.duration=24", "--set", f"run.bed_cache={tmp_path / 'beds'}",
+           "--set", "run.vtk_interval=0", "--set", "run.snapshot_interval=0.5"]
     root = __import__("pathlib").Path(__file__).resolve().parents[1]
-    assert subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=600).returncode == 0
+    done = subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
     summary = json.loads((run / "summary.json").read_text())
-    from postprocess.reader import read_run
-    from postprocess.transport import analyze_run
-
-    data = read_run(run)
-    first = int(np.searchsorted(data.snapshot_t, summary["steady_from"]))
-    _, res = analyze_run(data, start=first)
-    err = math.hypot(summary["M_star_err"], res.M_star_err)
-    assert abs(summary["M_star"] - res.M_star) < 3 * err
-    assert abs(summary["z_r"] - res.z_r) < 0.05
+    assert analyze_main([str(run), "--out", str(tmp_path / "ana"), "--no-figures"]) == 0
+    tj = json.loads((tmp_path / "ana" / "run" / "transport.json").read_text())
+    assert math.isfinite(summary["z_r"]) and tj["z_r"] == summary["z_r"]
+    assert tj["M_star"] == summary["M_star"] and tj["M_star_err"] == summary["M_star_err"]
+    assert tj["bed_surface_source"] == "profiles_onthefly"
+    assert tj["z_r_onthefly"] == tj["z_r"] and math.isfinite(tj["z_r_snapshots"])
     assert "M_star_provisional" in summary
 
 

@@ -11,6 +11,7 @@ import h5py
 import numpy as np
 import pytest
 
+from demcouple.bed_surface import bed_surface_from_rows
 from postprocess.cli import analyze_main
 from postprocess.onthefly import onthefly_profiles
 from postprocess.reader import read_run
@@ -87,6 +88,24 @@ def test_collapse_finds_the_constructed_zc_and_does_not_swap_a_c_b_c():
     assert transport_layer_thickness(fly[0], z_r[0] + ZC_OFFSET) == pytest.approx(1.0, rel=1e-9)
 
 
+def surface_split_rows(rng, z_r, phi_transport):
+    """``split_rows`` at z_c = z_r + ZC_OFFSET whose own bed surface (``bed_surface_from_rows``, the z_r and M*
+    that analyze takes from rows) is z_r: P_zz = 1 and <v_x> = tanh((z - z_r)/0.3), so P_zz d<v_x>/dz is
+    symmetric about z_r (a box edge: the z_r rule's parabola then has its vertex there); the contact power is
+    built with the rows' M* (0.6 ZC_OFFSET + 2 ``phi_transport``)."""
+    rows = split_rows(rng, 1.0, z_r + ZC_OFFSET, phi_transport=phi_transport)
+    zc = 0.5 * (EDGES[1:] + EDGES[:-1])
+    rows["P_con_zz"] = np.ones_like(rows["phi"])
+    rows["rho_phi_vz"] = np.zeros_like(rows["phi"])
+    rows["rho_phi_vzvz"] = np.zeros_like(rows["phi"])
+    rows["rho_phi_vx"] = rows["phi"] * np.tanh((zc - z_r) / 0.3)
+    surface = bed_surface_from_rows(rows)
+    assert surface.z_r == pytest.approx(z_r, abs=1e-9)
+    rows["contact_power"] = split_rows(rng, surface.M_star, z_r + ZC_OFFSET,
+                                       phi_transport=phi_transport)["contact_power"]
+    return rows
+
+
 def _add_onthefly(run_dir, rows):
     with h5py.File(run_dir / "run.h5", "a") as f:
         write_onthefly_rows(f, rows)
@@ -104,10 +123,11 @@ def test_analyze_takes_split_and_h_c_from_onthefly_rows_and_names_the_source(tmp
         d = write_run(tmp_path / f"theta_{theta}", samples, fixed, Theta=theta, length=area)
         _, res0 = analyze_run(read_run(d))
         assert res0.dissipation_split_source == "snapshots" and res0.z_r == pytest.approx(3.525)
-        _add_onthefly(d, split_rows(rng, res0.M_star, res0.z_r + ZC_OFFSET))
+        _add_onthefly(d, surface_split_rows(rng, res0.z_r, phi_transport=0.1 + theta / 2))
         dirs.append(str(d))
     prof, res, split = analyze_run_split(read_run(dirs[1]), zc_offset=ZC_OFFSET)
     assert res.dissipation_split_source == "profiles_onthefly" and split is not prof
+    assert res.bed_surface_source == "profiles_onthefly" and res.z_r == pytest.approx(3.525, abs=1e-9)
     assert res.D_c_up_star_zc == pytest.approx(B_C * res.M_star ** 2, rel=1e-9)
     assert res.D_c_down_star_zc == pytest.approx(A_C * res.M_star, rel=1e-9)
     assert res.h_c == pytest.approx(1.0, rel=1e-9)
