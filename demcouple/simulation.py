@@ -1,10 +1,8 @@
 """Simulation: owns the state, the clock, the fluid coupling and the order of operations (see ``run``)."""
 from __future__ import annotations
 
-import json
 import logging
 import math
-import os
 import time as _time
 from pathlib import Path
 
@@ -19,6 +17,8 @@ from demcouple.coupling.fluid_forces import apply_drag
 from demcouple.diagnostics import symmetric_power_sums
 from demcouple.dem.system import ContactParameters, DEMSystem
 from demcouple.io.hdf5 import TIMESERIES, RunFileWriter
+from demcouple.io.summary import NULL_REASONS, write_summary_json
+from demcouple.diagnostics import energy_balance_residual
 from demcouple.profile_sums import ProfileSums
 from demcouple.schedules import TimeInterval, WallTimeInterval
 from demcouple.state import Box, ParticleState
@@ -443,6 +443,10 @@ class Simulation:
                "code_version": __version__,
                "units": {"Q_star": "Q/(rho_p d sqrt(s g~ d))", "M_star": "M/(rho_p d)", "vx_star": "v/sqrt(s g~ d)",
                          "t": "sqrt(d/g~)"}}
+        reasons: dict[str, str] = {}  # why a number is not determined (summary.json: null + null_reasons)
+        if not steady:
+            reasons["t_steady"] = (f"not steady by t = {self.time:.4g}: the averages are over t >= steady_from "
+                                   "(the last half of the run)")
         for key, name in (("Q_star", "Q_star"), ("M_star", "M_star"), ("D_c_star", "D_c_star"),
                           ("D_d_star", "D_d_star")):
             x = np.asarray(self.series[name])[sel]
@@ -450,21 +454,39 @@ class Simulation:
             if x.size >= 16:
                 ba = block_average(x)
                 out[key], out[key + "_err"] = float(ba.mean), float(ba.std_error)
-            elif x.size:
+            elif x.size >= 2:
                 out[key], out[key + "_err"] = float(x.mean()), float(x.std() / math.sqrt(x.size))
+            elif x.size == 1:
+                out[key], out[key + "_err"] = float(x[0]), float("nan")
+                reasons[key + "_err"] = f"one sample of {name} at t >= {t_from:.4g}: no error estimate (run longer)"
             else:
                 out[key], out[key + "_err"] = float("nan"), float("nan")
+                reasons[key] = reasons[key + "_err"] = (f"no sample of {name} at t >= {t_from:.4g} "
+                                                        f"(t_end = {self.time:.4g}): run longer")
         self._bed_surface_from_profiles(out, t_from)
-        half_q = 0.5 * out["Q_star"]
-        # paper Eq. (2) (slope 0): 1/2 Q* = D^c* + D^d*, from every-step sums (diagnostics.py)
-        out["energy_balance_residual"] = ((half_q - out["D_c_star"] - out["D_d_star"]) / half_q
-                                          if half_q > 0 else float("nan"))
+        if not math.isfinite(out["z_r"]):
+            reasons["z_r"] = (f"z_r not determined: the on-the-fly profile rows from t = {t_from:.4g} to "
+                              f"{self.time:.4g} are too few, or absent (run.profile_every / run.profile_interval "
+                              "= 0), or show no maximum of P_zz d<v_x>/dz; M_star is the provisional "
+                              "time-series rule (run longer)")
+        # paper Eq. (2): Q* cos(alpha)/2 = D^c* + D^d*, from every-step sums; the formula postprocess uses too
+        out["energy_balance_residual"] = energy_balance_residual(out["Q_star"], out["D_c_star"], out["D_d_star"],
+                                                                 self.scene.physics.slope_deg)
+        if not math.isfinite(out["energy_balance_residual"]):
+            reasons["energy_balance_residual"] = (
+                "Q* cos(alpha)/2 = 0 (no transport): the relative residual of Eq. (2) is undefined"
+                if out["Q_star"] == 0 else "Q_star, D_c_star or D_d_star not determined")
         q, m = out["Q_star"], out["M_star"]
         out["vx_star"] = q / m if m > 0 else float("nan")
         if m > 0 and q != 0:
             out["vx_star_err"] = abs(out["vx_star"]) * math.hypot(out["Q_star_err"] / q, out["M_star_err"] / m)
         else:
             out["vx_star_err"] = float("nan")
+        if not m > 0:
+            reasons["vx_star"] = reasons["vx_star_err"] = "M_star = 0 or not determined: vx = Q/M is undefined"
+        elif q == 0:
+            reasons["vx_star_err"] = "Q_star = 0: no relative error of vx = Q/M"
+        out[NULL_REASONS] = {k: v for k, v in reasons.items() if not _finite(out.get(k))}
         return out
 
     def _bed_surface_from_profiles(self, out: dict, t_from: float) -> None:
@@ -486,10 +508,12 @@ class Simulation:
                                         "z_r; M_star_provisional: grains above the provisional z_bed (time series)")
 
     def write_summary(self, stop_reason: str | None = None) -> dict:
+        """Write ``summary()`` as strict JSON (io/summary.py): a number that cannot be determined is null, with
+        its reason under ``null_reasons`` and in run.log. Returns the summary (NaN where the file has null)."""
         out = self.summary(stop_reason)
-        tmp = self.run_dir / "summary.json.tmp"
-        tmp.write_text(json.dumps(out, indent=2, allow_nan=True) + "\n")
-        os.replace(tmp, self.run_dir / "summary.json")
+        out[NULL_REASONS] = write_summary_json(self.run_dir / "summary.json", out)
+        for key, why in out[NULL_REASONS].items():  # an unsteady run's t_steady is no surprise: info only
+            log.log(logging.INFO if key == "t_steady" else logging.WARNING, "summary.json: %s is null: %s", key, why)
         return out
 
     def close(self) -> None:
@@ -512,6 +536,10 @@ class Simulation:
             parts.append("added mass (C_a = 0.5, as inertial mass)" if ph.added_mass_enabled
                          else "added mass off (s = %g: its effect ~ 1/(2s) is negligible)" % ph.s)
         return "; ".join(parts)
+
+
+def _finite(value) -> bool:
+    return isinstance(value, (int, float)) and math.isfinite(value)
 
 
 def make_state(scene, bed) -> ParticleState:
