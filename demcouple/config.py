@@ -533,10 +533,19 @@ class Numerics(_Section):
         return max(C.DEFAULT_STIFFNESS, _timestep.overlap_limited_stiffness(
             C.AUTO_STIFFNESS_IMPACT_SPEED * physics.u_star, physics.polydispersity, C.AUTO_STIFFNESS_OVERLAP))
 
+    def stability_limits(self, physics: Physics) -> dict[str, float]:
+        """Largest stable dt [sqrt(d/g~)] of the normal and of the tangential spring of the stiffest contact
+        (two of the smallest grains); the tangential one with and without added mass, whichever is smaller."""
+        k_n = self.resolved_stiffness(physics)
+        m_ij = _timestep.smallest_pair_mass(physics.polydispersity)
+        k_t = k_n * self.tangential_stiffness_ratio
+        return {"normal": _timestep.stability_limit(k_n, physics.restitution, m_ij),
+                "tangential": min(_timestep.tangential_stability_limit(k_t, physics.restitution, m_ij, c)
+                                  for c in (0.0, physics.added_mass_ratio))}
+
     def stability_limit(self, physics: Physics) -> float:
-        """Largest stable dt [sqrt(d/g~)] of the stiffest contact (two of the smallest grains)."""
-        return _timestep.stability_limit(self.resolved_stiffness(physics), physics.restitution,
-                                         _timestep.smallest_pair_mass(physics.polydispersity))
+        """Largest stable dt [sqrt(d/g~)] of the stiffest contact: the smaller of ``stability_limits``."""
+        return min(self.stability_limits(physics).values())
 
     def resolved_dt(self, physics: Physics) -> float:
         """The DEM time step [sqrt(d/g~)]: explicit, or dt_fraction * contact time of the smallest pair."""
@@ -829,15 +838,19 @@ class Scene:
         _range("fluid.grid_top", self.fluid.grid_top, bed, lo_open=True,
                meaning=f"the top of the fluid column [d] (bed height estimate {bed:.4g} d)",
                fix="raise fluid.grid_top, or omit it to use domain.height")
-        limit = self.numerics.stability_limit(self.physics)
+        limits = self.numerics.stability_limits(self.physics)
+        mode = min(limits, key=limits.get)
+        limit = limits[mode]
+        which = (f"{mode} spring, k_t/k_n = {self.numerics.tangential_stiffness_ratio:.4g}" if mode == "tangential"
+                 else "normal spring")
         dt = self.dt
         if dt >= limit:
             if self.numerics.dt == "auto":
                 raise _err("numerics.dt_fraction", self.numerics.dt_fraction,
                            f"gives dt = {dt:.4g}, which exceeds the stability limit {limit:.4g} of the stiffest "
-                           f"contact; lower numerics.dt_fraction (default {C.DEFAULT_DT_FRACTION:g})")
+                           f"contact ({which}); lower numerics.dt_fraction (default {C.DEFAULT_DT_FRACTION:g})")
             raise _err("numerics.dt", self.numerics.dt,
-                       f"exceeds the stability limit {limit:.4g} of the stiffest contact; use dt <= "
+                       f"exceeds the stability limit {limit:.4g} of the stiffest contact ({which}); use dt <= "
                        f"{0.5 * limit:.3g} (half the limit) or dt = \"auto\"")
 
     def _check_periods_and_slab(self) -> None:
@@ -893,6 +906,8 @@ class Scene:
             "dt": self.dt,
             "stiffness": self.stiffness,
             "stability_limit": self.stability_limit,
+            "stability_limit_normal": self.numerics.stability_limits(p)["normal"],
+            "stability_limit_tangential": self.numerics.stability_limits(p)["tangential"],
             "n_particles": dm.n_particles_resolved,
             "bed_height_estimate": dm.bed_height_estimate,
             "area": dm.area,

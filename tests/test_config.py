@@ -153,8 +153,11 @@ def test_bed_layers_and_n_particles_are_exclusive():
 def test_dt_above_the_stability_limit():
     scene = scene_from_dict(BASE)
     limit = scene.stability_limit
-    assert limit == timestep.stability_limit(C.DEFAULT_STIFFNESS, C.DEFAULT_RESTITUTION,
-                                             timestep.smallest_pair_mass(C.DEFAULT_POLYDISPERSITY))
+    m_ij = timestep.smallest_pair_mass(C.DEFAULT_POLYDISPERSITY)
+    k_t = C.TANGENTIAL_STIFFNESS_RATIO * C.DEFAULT_STIFFNESS
+    assert limit == min(timestep.stability_limit(C.DEFAULT_STIFFNESS, C.DEFAULT_RESTITUTION, m_ij),
+                        timestep.tangential_stability_limit(k_t, C.DEFAULT_RESTITUTION, m_ij),
+                        timestep.tangential_stability_limit(k_t, C.DEFAULT_RESTITUTION, m_ij, 0.5 / 2.65))
     message = expect_error(with_(numerics={"dt": 1.01 * limit}), "numerics.dt", "stability limit", '"auto"')
     assert re.search(r"limit [0-9.e-]+", message)
     scene_from_dict(with_(numerics={"dt": 0.99 * limit}))  # just below: fine
@@ -374,3 +377,21 @@ def test_the_slab_width_bound_keeps_phi_below_one(polydispersity):
         assert phi.max() == pytest.approx(math.pi * d_max / (4.0 * width), rel=1e-6)
         assert (phi.max() <= 1.0) == below_one
     assert hi == d_max
+
+
+@pytest.mark.parametrize("ratio", [C.TANGENTIAL_STIFFNESS_RATIO, 0.6, 1.0])
+def test_explicit_dt_is_checked_against_the_tangential_spring_too(ratio):
+    """Item 4: a dt below the normal mode's limit but above the tangential spring's (tests/dem/test_timestep.py
+    shows that spring blowing up there) is refused, naming numerics.dt and the mode."""
+    scene = scene_from_dict(with_(numerics={"tangential_stiffness_ratio": ratio}))
+    limits = scene.numerics.stability_limits(scene.physics)
+    assert limits["tangential"] < limits["normal"] and scene.stability_limit == limits["tangential"]
+    dt = 0.5 * (limits["tangential"] + limits["normal"])
+    expect_error(with_(numerics={"tangential_stiffness_ratio": ratio, "dt": dt}), "numerics.dt", "tangential",
+                 f"{limits['tangential']:.4g}")
+    expect_error(with_(numerics={"tangential_stiffness_ratio": ratio, "dt_fraction": 0.5}),
+                 "numerics.dt_fraction", "tangential")
+    scene_from_dict(with_(numerics={"tangential_stiffness_ratio": ratio, "dt": 0.99 * limits["tangential"]}))
+    resolved = scene.to_dict()["resolved"]
+    assert resolved["stability_limit_tangential"] == limits["tangential"]
+    assert resolved["stability_limit_normal"] == limits["normal"]

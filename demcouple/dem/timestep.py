@@ -39,6 +39,26 @@ def stability_limit(stiffness: float, restitution: float, reduced_mass: float) -
     return 2.0 * (math.sqrt(1.0 + 4.0 * zeta**2) - 2.0 * zeta) / omega_0
 
 
+def tangential_stability_limit(tangential_stiffness: float, restitution: float, reduced_mass: float,
+                               added_mass_ratio: float = 0.0) -> float:
+    """Largest stable dt [sqrt(d/g~)] of the Cundall-Strack tangential spring of a sticking pair of spheres.
+
+    The contact point moves tangentially with the grains' translation and spin: for spheres (I = 2/5 m r^2) its
+    inverse mass is 1/(m_ij (1 + c)) + 5/(2 m_ij), with m_ij the reduced grain mass and c the added-mass ratio
+    C_a/s of the translation only, so omega_t = sqrt(k_t (1/(1 + c) + 5/2)/m_ij). The dashpot
+    gamma_t = 2 zeta sqrt(k_t m_ij (1 + c)) (contact_kernels) then has the damping ratio
+    zeta_t = zeta sqrt(1 + 5 (1 + c)/2). The spring is advanced as xi += dt v_pred with the predicted velocity
+    v + dt a (contact_laws.tangential_force), whose amplification polynomial crosses lambda = -1 at
+    h^2 + 4 zeta_t h - 2 = 0, h = omega_t dt: h_t = sqrt(2 + 4 zeta_t^2) - 2 zeta_t (sqrt(2) undamped, against 2
+    for the normal spring, whose overlap follows the positions). With k_t/k_n = 2/7 omega_t = omega_0, so this
+    limit is the smaller one.
+    """
+    inverse_mass_ratio = 1.0 / (1.0 + added_mass_ratio) + 2.5
+    omega_t = math.sqrt(tangential_stiffness * inverse_mass_ratio / reduced_mass)
+    zeta_t = damping_ratio(restitution) * math.sqrt((1.0 + added_mass_ratio) * inverse_mass_ratio)
+    return (math.sqrt(2.0 + 4.0 * zeta_t**2) - 2.0 * zeta_t) / omega_t
+
+
 def auto_timestep(stiffness: float, restitution: float, polydispersity: float, fraction: float) -> float:
     """dt = fraction * t_c of the smallest binary pair [sqrt(d/g~)]."""
     return fraction * contact_time(stiffness, restitution, smallest_pair_mass(polydispersity))

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from demcouple.dem.system import ContactParameters, DEMSystem
-from demcouple.dem.timestep import auto_timestep, contact_time, damping_ratio, stability_limit
+from demcouple.dem.timestep import (auto_timestep, contact_time, damping_ratio, stability_limit,
+                                     tangential_stability_limit)
 from demcouple.state import Box, ParticleState
 
 K_N = 5000.0 * math.pi / 6.0
@@ -84,3 +85,69 @@ def test_stability_limit_matches_the_amplification_matrix(e):
     h = stability_limit(1.0, e, 1.0)
     assert spectral_radius(0.99 * h) <= 1.0 + 1e-12
     assert spectral_radius(1.01 * h) > 1.0
+
+
+def tangential_amplification_radius(h, z):
+    """Spectral radius of one step of the tangential spring of a sticking contact, written from integrators.py
+    and contact_laws.tangential_force: v_half = v + h/2 a, v_pred = v_half + h/2 a, xi += h v_pred,
+    a = -xi - 2 zeta_t v_pred, v = v_half + h/2 a (time in 1/omega_t, xi in its own unit)."""
+    m = np.zeros((3, 3))
+    for k in range(3):
+        xi, v, a = np.eye(3)[k]
+        v_half = v + 0.5 * h * a
+        v_pred = v_half + 0.5 * h * a
+        xi1 = xi + h * v_pred
+        a1 = -xi1 - 2.0 * z * v_pred
+        m[:, k] = [xi1, v_half + 0.5 * h * a1, a1]
+    return np.abs(np.linalg.eigvals(m)).max()
+
+
+@pytest.mark.parametrize("e", [1.0, 0.9, 0.5, 0.1])
+@pytest.mark.parametrize("added_mass_ratio", [0.0, 0.5 / 2.65])
+def test_tangential_stability_limit_matches_the_amplification_matrix(e, added_mass_ratio):
+    """h_t = omega_t dt_t with omega_t^2 = k_t (1/(1 + c) + 5/2)/m_ij, zeta_t = zeta sqrt(1 + 5 (1 + c)/2)."""
+    k_t, m_ij = 2.0, 0.3
+    omega_t = math.sqrt(k_t * (1.0 / (1.0 + added_mass_ratio) + 2.5) / m_ij)
+    z_t = damping_ratio(e) * math.sqrt(1.0 + 2.5 * (1.0 + added_mass_ratio))
+    h = omega_t * tangential_stability_limit(k_t, e, m_ij, added_mass_ratio)
+    assert tangential_amplification_radius(0.99 * h, z_t) <= 1.0 + 1e-12
+    assert tangential_amplification_radius(1.01 * h, z_t) > 1.0
+
+
+def test_tangential_limit_is_below_the_normal_one_for_the_default_spring():
+    """k_t/k_n = 2/7: omega_t = omega_0, and the spring's update xi += dt v_pred is less stable (h = sqrt(2)
+    undamped) than the overlap's, which follows the positions (h = 2)."""
+    assert tangential_stability_limit(2.0 / 7.0 * K_N, 1.0, MASS) == pytest.approx(
+        math.sqrt(2.0) / 2.0 * stability_limit(K_N, 1.0, MASS), rel=1e-12)
+    for e in (0.9, 0.5):
+        assert tangential_stability_limit(2.0 / 7.0 * K_N, e, MASS) < stability_limit(K_N, e, MASS)
+
+
+def tangential_oscillator_amplitude(e, k_t, dt_factor, n_periods=60):
+    """A grain resting on the bottom wall (reduced mass m, the same contact laws, Coulomb cap far away), kicked
+    sideways by 1e-4 sqrt(g~ d): the largest |tangential spring| over the last period relative to the first
+    (grows when unstable). Rolling on the flat wall is neutral, so only the sticking mode moves the spring;
+    gravity holds the normal force, whose spring is stable at these dt."""
+    dt = dt_factor * tangential_stability_limit(k_t, e, MASS)
+    state = ParticleState.from_arrays([[2.0, 0.0, 0.5 - MASS / K_N]], [0.5], [0], Box(10.0, 0.0, 1e6),
+                                      velocity=np.array([[1e-4, 0.0, 0.0]]))
+    system = DEMSystem(state, ContactParameters(K_N, k_t, e, 1e3), dt, np.array([0.0, 0.0, -1.0]), 0.1)
+    assert dt < stability_limit(K_N, e, MASS)  # the normal spring is stable
+    period = 2.0 * math.pi / math.sqrt(k_t * 3.5 / MASS)
+    per = int(period / dt) + 2
+    spring = []
+    for _ in range(int(n_periods * period / dt)):
+        system.step()
+        spring.append(float(np.abs(system.wall_spring[0]).max()))
+        if not np.all(np.isfinite(state.position)):
+            return np.inf
+    return max(spring[-per:]) / max(spring[:per])
+
+
+@pytest.mark.parametrize("e", [1.0, 0.9, 0.5])
+@pytest.mark.parametrize("ratio", [2.0 / 7.0, 1.0])
+def test_tangential_stability_limit_separates_stable_from_unstable(e, ratio):
+    """Issue 10 item 4: the explicit dt was checked against the normal mode only; the tangential spring of a
+    sticking contact is bounded at 0.98 x its limit and blows up at 1.2 x (each below the normal limit)."""
+    assert tangential_oscillator_amplitude(e, ratio * K_N, 0.98) < 1.5
+    assert tangential_oscillator_amplitude(e, ratio * K_N, 1.2) > 10.0
