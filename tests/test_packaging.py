@@ -50,7 +50,7 @@ DRAW_FIG3B = textwrap.dedent(
 
 
 def _source_files():
-    for top in (*PACKAGES, "benchmarks", "examples"):
+    for top in (*PACKAGES, "benchmarks", "examples", "tests"):
         yield from sorted(p for p in (REPO / top).rglob("*.py") if "__pycache__" not in p.parts)
 
 
