@@ -4,18 +4,33 @@
     Standard error of the mean of a correlated, stationary series by Flyvbjerg & Petersen (1989) blocking:
     the series is repeatedly halved by averaging neighbouring pairs; once blocks are longer than the
     correlation time, the naive standard error of the block means stops growing (the plateau) and equals the
-    true one.  The plateau is chosen automatically with the hypothesis test of Jonsson (2018, Phys. Rev. E 98,
-    043304): at blocking level k, M_k = sum_{j >= k} n_j (gamma_j / sigma_j^2)^2, where gamma_j is the lag-1
-    autocovariance and sigma_j^2 the variance of the level-j block means (n_j of them), is chi^2 distributed
-    with one degree of freedom per level if the block means from level k on are uncorrelated.  The chosen
-    level is the first k where M_k is below the (1 - alpha) chi^2 quantile; only levels with at least
-    ``min_blocks`` blocks enter, and the chosen level must not be the last of them (so the plateau is
-    confirmed by at least one coarser level: the lag-1 estimate of a handful of block means is too biased to
-    reveal a drift on its own).  If no level passes (too little data, or a drifting series) the estimate is the largest standard
-    error over the levels with at least ``min_blocks`` blocks and ``converged`` is False.  At the chosen level
-    the variance of the mean is multiplied by (1 + 2 max(rho_1, 0)), rho_1 the lag-1 autocorrelation of the
-    block means there: a first-order correction for the correlation the test lets through (without it the
-    estimate is ~5-10 % low for AR(1) series with correlation times of 10-60 samples).
+    true one.  The plateau is found in three steps (issue 10 item 23):
+
+    1. the first level k passing the hypothesis test of Jonsson (2018, Phys. Rev. E 98, 043304): at blocking
+       level k, M_k = sum_{j >= k} n_j (gamma_j / sigma_j^2)^2, where gamma_j is the lag-1 autocovariance and
+       sigma_j^2 the variance of the level-j block means (n_j of them), is chi^2 distributed with one degree
+       of freedom per level if the block means from level k on are uncorrelated; k is the first level where
+       M_k is below the (1 - alpha) chi^2 quantile.  Only levels with at least ``min_blocks`` blocks enter, and
+       k must not be the last of them (the plateau is confirmed by at least one coarser level);
+    2. the plateau value: the variance of the mean at level k, se_k^2 (1 + 2 max(rho_k, 0)) (rho_k the
+       lag-1 autocorrelation of the level-k block means: a first-order correction for the correlation the
+       test lets through), averaged with se_j^2 of the coarser levels that still have at least
+       ``PLATEAU_BLOCKS`` (32) blocks.  Taking only level k (as before this item) is biased low when a slow mode with a small
+       share of the variance raises the coarser levels;
+    3. the window check: the plateau's block length must be at least the statistical inefficiency g it
+       implies (g = variance of the mean / naive one, in samples; g < 1.5 needs no blocks).  Blocks shorter than g are not independent
+       and the window is too short to tell: ``converged`` is False (measured on AR(1) series of n samples:
+       without this check 37 % of windows with n/g = 6 were called converged, now 1 %; 24 % at n/g = 16,
+       65 % at n/g = 40, all at n/g >= 100).
+
+    If no level passes (too little data, a drifting series, or step 3 fails) the estimate is the largest
+    corrected variance of the mean over the levels with at least ``min_blocks`` blocks and ``converged`` is
+    False: then it is in all likelihood low (0.78 of the true error at n/g = 6, 0.91 at n/g = 14 for AR(1);
+    0.6-0.77 before this item); ``n / correlation_time`` (the effective number of samples) tells how far
+    from converged.  Measured calibration on AR(1) (400 series per case, rms of the estimate / exact error):
+    0.97-1.00 for n/g >= 40, 0.95 at n/g = 16; 0.91 with a slow mode holding 90 % of the variance of the
+    mean (8192 samples, statistical inefficiencies 5 and 400; 0.89 before).  A window of few effective
+    samples also gives a noisy error: (mean - true)/error then scatters like Student's t, not like a normal.
 
 ``detect_steady_state(t, series_list)``
     Earliest time after which every series shows no drift (see its docstring for the rule).
@@ -34,7 +49,7 @@ from typing import NamedTuple
 import numpy as np
 
 __all__ = ["BlockAverage", "SteadyState", "block_average", "detect_steady_state", "hold_steady_state",
-           "relative_error_reached"]
+           "mean_with_error", "relative_error_reached"]
 
 
 class BlockAverage(NamedTuple):
@@ -82,6 +97,9 @@ def _chi2_quantile(df: int, p: float) -> float:
     return df * max(1.0 - h + z * math.sqrt(h), 0.0) ** 3
 
 
+PLATEAU_BLOCKS = 32  # levels with at least this many blocks enter the plateau average (step 2)
+
+
 def block_average(x, *, min_blocks: int = 8, alpha: float = 0.01) -> BlockAverage:
     """Mean and standard error of the mean of a stationary, correlated series by blocking (module docstring).
 
@@ -117,19 +135,45 @@ def block_average(x, *, min_blocks: int = 8, alpha: float = 0.01) -> BlockAverag
     if not candidates:  # fewer than min_blocks samples: the naive estimate, flagged
         return BlockAverage(mean, math.sqrt(se2_naive), 1, n, 1.0, False)
 
-    chosen, converged = None, False
+    def var_mean(j: int) -> float:  # variance of the mean from level j, first-order lag-1 correction
+        return se2[j] * (1.0 + 2.0 * max(rho1[j], 0.0))
+
+    chosen = None
     for k in candidates[:-1]:  # the plateau must be confirmed by at least one further level
         used = [term[j] for j in candidates if j >= k]
         if sum(used) <= _chi2_quantile(len(used), 1.0 - alpha):
-            chosen, converged = k, True
+            chosen = k
             break
-    if chosen is None:
-        chosen = max(candidates, key=lambda j: se2[j])
-    # First-order correction for the lag-1 correlation left at the chosen level (removes the low bias of
-    # stopping at the start of the plateau; higher lags of block means are negligible there).
-    var_mean = se2[chosen] * (1.0 + 2.0 * max(rho1[chosen], 0.0))
-    g = var_mean / se2_naive if se2_naive > 0.0 else 1.0
-    return BlockAverage(mean, math.sqrt(var_mean), size[chosen], n_blk[chosen], float(g), converged)
+    converged = False
+    if chosen is not None:
+        # the lag-1 correction at k only: at the coarser levels of a plateau rho_j is noise, and max(rho_j, 0)
+        # of a few dozen blocks would bias white noise high by ~10 %
+        plateau = [var_mean(chosen)] + [se2[j] for j in candidates if j > chosen and n_blk[j] >= PLATEAU_BLOCKS]
+        variance = float(np.mean(plateau))
+        g = variance / se2_naive if se2_naive > 0.0 else 1.0
+        # blocks at least as long as the correlation they imply (step 3); nearly white samples (g < 1.5, the
+        # estimate of g = 1 scatters above 1) need no blocks
+        converged = size[chosen] >= g or g < 1.5
+    if not converged:
+        chosen = max(candidates, key=var_mean)
+        variance = var_mean(chosen)
+    g = variance / se2_naive if se2_naive > 0.0 else 1.0
+    return BlockAverage(mean, math.sqrt(variance), size[chosen], n_blk[chosen], float(g), converged)
+
+
+def mean_with_error(x) -> BlockAverage:
+    """The one estimator of a time mean and its standard error used by the summary and postprocess.
+
+    Non-finite samples are dropped; no sample gives (nan, nan), one sample (x, nan), both not converged;
+    otherwise ``block_average`` (which flags windows too short to tell with ``converged = False``).
+    """
+    x = np.asarray(x, dtype=np.float64).ravel()
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return BlockAverage(float("nan"), float("nan"), 0, 0, float("nan"), False)
+    if x.size == 1:
+        return BlockAverage(float(x[0]), float("nan"), 1, 1, float("nan"), False)
+    return block_average(x)
 
 
 def _window_ok(t: np.ndarray, y: np.ndarray, min_samples: int, min_independent: float,

@@ -7,7 +7,7 @@ import pytest
 
 from demcouple.progress import ProgressBar
 from demcouple.statistics import (SteadyState, block_average, detect_steady_state, hold_steady_state,
-                                  relative_error_reached)
+                                  mean_with_error, relative_error_reached)
 
 
 def ar1(n, a, rng, sigma=1.0):
@@ -66,6 +66,61 @@ def test_short_and_constant_series():
         block_average([1.0])
     with pytest.raises(ValueError):
         block_average([1.0, np.nan, 2.0])
+
+
+def ar1_ensemble(n_series, n, a, rng):
+    """(n_series, n) independent stationary AR(1) series with unit variance (vectorised over series)."""
+    e = rng.standard_normal((n_series, n)) * math.sqrt(1.0 - a * a)
+    x = np.empty((n_series, n))
+    x[:, 0] = rng.standard_normal(n_series)
+    for i in range(1, n):
+        x[:, i] = a * x[:, i - 1] + e[:, i]
+    return x
+
+
+def ar1_exact_standard_error(n, a):
+    """sqrt(var of the mean) of n samples of unit-variance AR(1), exact: (1 + 2 sum_k (1 - k/n) a^k) / n."""
+    k = np.arange(1, n)
+    return math.sqrt((1.0 + 2.0 * np.sum((1.0 - k / n) * a**k)) / n)
+
+
+def test_window_too_short_is_flagged():
+    """Issue 10 item 23: 800 samples with a statistical inefficiency g = 140 (Q(t) of a 20 d slab over 40 time
+    units) hold ~6 independent samples; blocks long enough for a plateau leave fewer than 8 blocks, so the
+    estimate must say it did not converge (before: 37 % of such windows were called converged), and the
+    error it gives is not the naive one."""
+    g = 140.0
+    a = (g - 1.0) / (g + 1.0)
+    x = ar1_ensemble(40, 800, a, np.random.default_rng(7))
+    results = [block_average(row) for row in x]
+    assert sum(r.converged for r in results) <= 2
+    exact = ar1_exact_standard_error(800, a)
+    rms = math.sqrt(np.mean([r.std_error**2 for r in results]))
+    assert 0.6 * exact < rms < 1.2 * exact
+    assert np.median([800 / r.correlation_time for r in results]) < 16  # and says how few samples it had
+
+
+@pytest.mark.parametrize("n, g", [(2000, 20.0), (8000, 50.0)])
+def test_ar1_ensemble_calibration(n, g):
+    """Over 64 AR(1) windows with n/g >= 100 the error bars are honest: the rms estimate is the exact standard
+    error of the mean within 10 %, and about 95 % of the means lie within 2 of their own error bars."""
+    a = (g - 1.0) / (g + 1.0)
+    x = ar1_ensemble(64, n, a, np.random.default_rng(int(g)))
+    results = [block_average(row) for row in x]
+    assert sum(r.converged for r in results) >= 60
+    se = np.array([r.std_error for r in results])
+    exact = ar1_exact_standard_error(n, a)
+    assert math.sqrt(np.mean(se**2)) == pytest.approx(exact, rel=0.1)
+    z = x.mean(axis=1) / se
+    assert np.mean(np.abs(z) < 2.0) >= 0.85  # binomial(64, 0.95): below 0.85 with probability < 0.5 %
+
+
+def test_mean_with_error_edges():
+    assert math.isnan(mean_with_error([]).mean) and not mean_with_error([]).converged
+    one = mean_with_error([3.0, np.nan])
+    assert one.mean == 3.0 and math.isnan(one.std_error) and not one.converged
+    x = ar1(4096, 0.8, np.random.default_rng(8))
+    assert mean_with_error(np.append(x, np.inf)) == block_average(x)
 
 
 def test_drift_does_not_converge():
