@@ -100,6 +100,14 @@ def _describe(scene, log) -> None:
 
     log.info("scene: s = %g, Ga = %g, Theta = %g, slope = %g deg; %s domain %g x %g d, height %g d, %d grains",
              ph.s, ph.Ga, ph.Theta, ph.slope_deg, dm.dims, dm.length, dm.width, dm.height, dm.n_particles_resolved)
+    if scene.height_auto:
+        from demcouple.constants import AUTO_HEIGHT_MIN_HEADROOM
+
+        log.info("domain.height = %g d (auto: the ballistic bound %.0f d of u* = %.3g, at least the bed estimate "
+                 "+ %g d; docs/scene_reference.md)", dm.height, scene.top_wall_bound, ph.u_star,
+                 AUTO_HEIGHT_MIN_HEADROOM)
+    elif scene.height_warning():
+        log.warning("%s", scene.height_warning())
     if scene.material is not None:
         for line in scene.material_summary().splitlines():
             log.info("material: %s", line)
@@ -263,17 +271,11 @@ def _run_stages(scene, out: Path, resume: bool, args, log, stop: _StopRequest, s
         return _error(str(exc))
     sim.progress = None if args.quiet else ProgressBar(scene.run.duration)
     stage[0] = "the run"
-    status = 0
-    reason = None
+    reason = failure = None
     try:
         reason = sim.run(checkpoint=save_checkpoint)
-    except SimulationError as exc:
-        log.error("%s", exc)
-        status = EXIT_RUN_FAILED
-    except Exception as exc:
-        status = _fluid_error(exc, log)
-        if status == EXIT_FAILURE:
-            status = _internal_error(exc, "the run")
+    except Exception as exc:  # reported after the summary, so that the reason is the last line on stderr
+        failure = exc
     finally:
         if sim.progress is not None:
             sim.progress.close()
@@ -281,13 +283,19 @@ def _run_stages(scene, out: Path, resume: bool, args, log, stop: _StopRequest, s
         summary = sim.write_summary(reason)
         stage[0] = "closing the outputs"
         sim.close()
+    if isinstance(failure, SimulationError):
+        log.error("%s", failure)
+        return EXIT_RUN_FAILED
+    if failure is not None:
+        if _fluid_error(failure, log) == EXIT_RUN_FAILED:
+            return EXIT_RUN_FAILED
+        return _internal_error(failure, "the run")
     if reason in EXIT_SIGNAL:
         log.warning("interrupted by %s at t = %.3f; checkpoint written: resume with 'demcouple run --resume %s'",
                     reason, sim.time, out)
         return EXIT_SIGNAL[reason]
-    if status == 0:
-        _print_summary(summary, out)
-    return status
+    _print_summary(summary, out)
+    return 0
 
 
 def _fluid_error(exc, log) -> int:

@@ -144,22 +144,25 @@ def test_resume_of_a_folder_that_is_no_run(tmp_path):
 # ---------------------------------------------------------------- exit status 1 and signals during settling
 # (0: test_run_folder_contents; 2: the one-line error tests above; 130/143 during a run:
 # tests/io/test_checkpoint.py::test_signal_checkpoints_and_resumes_bit_identical)
-def cli_with_failure(target, *args, timeout=240):
-    """``demcouple`` with ``target`` ("module:Class.method" or "module:function") replaced by one that raises."""
+def cli_with_failure(target, *args, exc="RuntimeError('injected failure\\nsecond line')", timeout=240):
+    """``demcouple`` with ``target`` ("module:Class.method" or "module:function") replaced by one that raises
+    ``exc`` (an expression; ``simulation`` is demcouple.simulation)."""
     module, name = target.split(":")
     owner, _, attr = name.rpartition(".")
     code = (f"import sys, importlib\nm = importlib.import_module({module!r})\nowner = getattr(m, {owner!r}) "
-            f"if {owner!r} else m\ndef boom(*a, **k):\n    raise RuntimeError('injected failure\\nsecond line')\n"
+            f"if {owner!r} else m\nsimulation = importlib.import_module('demcouple.simulation')\n"
+            f"def boom(*a, **k):\n    raise {exc}\n"
             f"setattr(owner, {attr!r}, boom)\nfrom demcouple.cli import main\nsys.exit(main(sys.argv[1:]))\n")
     return subprocess.run([sys.executable, "-c", code, *map(str, args)], cwd=ROOT, capture_output=True, text=True,
                           timeout=timeout)
 
 
 def one_error_line(r) -> str:
+    """The one error line, last on stderr (warnings, e.g. of summary.json's null values, may come before it)."""
     assert "Traceback" not in r.stderr, r.stderr
     lines = [line for line in r.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, r.stderr
-    return lines[0]
+    assert lines and sum(line.startswith("demcouple: error:") for line in lines) <= 1, r.stderr
+    return lines[-1]
 
 
 @pytest.mark.parametrize("target, what", [
@@ -176,6 +179,13 @@ def test_failure_inside_the_run_is_exit_1_with_one_line(target, what, options, t
     assert line.endswith(f"full traceback in {out / 'run.log'}"), line
     log = (out / "run.log").read_text()
     assert "Traceback (most recent call last)" in log and "RuntimeError: injected failure" in log
+
+
+def test_run_leaving_the_model_is_exit_3_with_its_reason(options, tmp_path):
+    r = cli_with_failure("demcouple.simulation:Simulation.run", "run", SCENE, "--out", tmp_path / "run", *options,
+                         exc="simulation.SimulationError('t = 0.1: overlap 0.3 d above the bound 0.1 d')")
+    assert r.returncode == 3, (r.returncode, r.stderr)
+    assert one_error_line(r) == "t = 0.1: overlap 0.3 d above the bound 0.1 d"
 
 
 def test_failure_before_the_run_folder_exists_names_a_traceback_file(tmp_path):
