@@ -30,7 +30,7 @@ SMALL_SCENE = {
 
 @pytest.fixture(scope="session")
 def bed_cache(tmp_path_factory):
-    """One settled-bed cache for the whole session (beds depend only on domain + contacts + seed)."""
+    """One settled-bed cache per session (its key, bed.bed_key, holds everything a bed depends on, the code too)."""
     return str(tmp_path_factory.mktemp("beds"))
 
 
