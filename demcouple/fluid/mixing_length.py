@@ -29,7 +29,9 @@ or accept it: u there is ~1e-3 of the flow above).
 
 Nonlinearity: the mixing length is integrated upward from the current u (Picard), the stress is Newton-
 linearised in g (τ ≈ τ(g⁰) + ρf(1 − φ)(ν + 2 l² |g⁰|)(g − g⁰)), and the tridiagonal system for u is solved by
-the Thomas algorithm, until the relative change of u is below the tolerance. S3 is integrated for
+the Thomas algorithm, until the relative change of u is below the tolerance. The iterates are combined by
+Anderson mixing (depth ANDERSON_DEPTH, ``solve_column``): l_m depends on |u| below, so where u changes sign in
+a bed (backflow under coarse saltating grains, Ga >~ 1000) the plain iteration cycles or crawls. S3 is integrated for
 q = sqrt(l_m): dq/dz = κ (1 − exp(−X q))/(2q), X = sqrt(|u|/(R_c ν)), which is regular at q = 0 (→ κ X/2),
 whereas l_m = 0 is a spurious solution of S3 itself (not Lipschitz at the wall). This selects the physical
 branch l_m ≈ A z³ near the wall.
@@ -52,6 +54,8 @@ from demcouple.coupling.backends import FluidProfile, FluidSolverError
 logger = logging.getLogger(__name__)
 
 PHI_FLOOR = 1e-3  # [-] floor of 1 − φ: φ → φmax (or a lattice slab with φ ≈ 1) must not zero the viscosity
+ANDERSON_DEPTH = 2  # [-] differences kept by the Anderson mixing of solve_column (measured: 2 converges in
+# 19-26 iterations at s = 2.65, Ga = 2000 from warm and cold starts where depth 5 and 10 need 20-40)
 STATUS_CONVERGED = 0
 STATUS_NOT_CONVERGED = 1
 STATUS_NOT_FINITE = 2
@@ -220,58 +224,159 @@ def march_column(faces, one_minus_phi, f, rho_f, nu, tau, kappa, R_c, u, l_out, 
 
 
 @jit
-def solve_column(faces, one_minus_phi, f, B, u_prev, rho_f, nu, tau, kappa, R_c, tolerance, max_iterations,
-                 relaxation, u, l_out, tau_out, lower, diag, upper, rhs, u_new, info):
-    """Newton–Picard solution of the discrete column (module docstring) from the initial guess in u.
+def newton_target(faces, one_minus_phi, f, B, u_prev, rho_f, nu, kappa, R_c, tau, u, l_out, lower, diag, upper,
+                  rhs, u_new):
+    """One Newton–Picard map G(u): l_m from u (Eq. S3), the stress Newton-linearised in g, the node balances
+    solved by Thomas. Writes l_out (n+1,) and u_new (n,) = G(u) at the nodes 1..n (u_0 = 0); returns 0.
 
+    Row j − 1 of the system is the balance of node j = 1..n, τ_{j−1} − τ_j + ½(F_{j−1} + F_j) = 0 with
+    τ_k ≈ A_k (u_{k+1} − u_k) + R_k; the top row (node n) is τ − τ_{n−1} = ½ F_{n−1}.
+    """
+    n = faces.shape[0] - 1
+    integrate_mixing_length(faces, u, nu, kappa, R_c, l_out)
+    for r in range(n):
+        diag[r] = 0.0
+        rhs[r] = 0.0
+    for k in range(n):
+        dz = faces[k + 1] - faces[k]
+        m = rho_f * one_minus_phi[k]
+        g0 = (u[k + 1] - u[k]) / dz
+        lc = 0.5 * (l_out[k] + l_out[k + 1])
+        nu_t = lc * lc * abs(g0)
+        a_k = m * (nu + 2.0 * nu_t) / dz
+        r_k = -m * nu_t * g0
+        quarter_b = 0.25 * dz * B[k]
+        src = 0.5 * dz * (f[k] - B[k] * 0.5 * (u_prev[k] + u_prev[k + 1]))
+        # cell k is the cell below node k + 1 (row k) ...
+        diag[k] += a_k + quarter_b
+        lower[k] = -a_k + quarter_b
+        rhs[k] += -r_k - src
+        # ... and the cell above node k (row k − 1)
+        if k >= 1:
+            diag[k - 1] += a_k + quarter_b
+            upper[k - 1] = -a_k + quarter_b
+            rhs[k - 1] += r_k - src
+    rhs[n - 1] += tau
+    upper[n - 1] = 0.0
+    thomas_solve(lower, diag, upper, rhs, u_new)
+    return 0
+
+
+@jit
+def anderson_coefficients(d_res, count, slot, res, gamma):
+    """γ (count,) minimising |res − Σ_i γ_i d_res[i]| (the Anderson mixing weights) by the normal equations
+    with a relative ridge of 1e-12 (the differences become nearly parallel close to convergence).
+
+    d_res (depth, n) holds the last ``count`` residual differences in a ring ending at ``slot``; res (n,).
+    Small dense Gaussian elimination with partial pivoting (count <= depth, a few). Returns 0.
+    """
+    m = count
+    a = np.zeros((m, m))
+    b = np.zeros(m)
+    depth = d_res.shape[0]
+    for p in range(m):
+        ip = (slot - p) % depth
+        for q in range(m):
+            iq = (slot - q) % depth
+            acc = 0.0
+            for j in range(res.shape[0]):
+                acc += d_res[ip, j] * d_res[iq, j]
+            a[p, q] = acc
+        acc = 0.0
+        for j in range(res.shape[0]):
+            acc += d_res[ip, j] * res[j]
+        b[p] = acc
+    trace = 0.0
+    for p in range(m):
+        trace += a[p, p]
+    for p in range(m):
+        a[p, p] += 1e-12 * trace / m + 1e-300
+    for c in range(m):
+        piv = c
+        for r in range(c + 1, m):
+            if abs(a[r, c]) > abs(a[piv, c]):
+                piv = r
+        if piv != c:
+            for q in range(m):
+                t = a[c, q]
+                a[c, q] = a[piv, q]
+                a[piv, q] = t
+            t = b[c]
+            b[c] = b[piv]
+            b[piv] = t
+        for r in range(c + 1, m):
+            w = a[r, c] / a[c, c]
+            for q in range(c, m):
+                a[r, q] -= w * a[c, q]
+            b[r] -= w * b[c]
+    for c in range(m - 1, -1, -1):
+        acc = b[c]
+        for q in range(c + 1, m):
+            acc -= a[c, q] * gamma[q]
+        gamma[c] = acc / a[c, c]
+    return 0
+
+
+@jit
+def solve_column(faces, one_minus_phi, f, B, u_prev, rho_f, nu, tau, kappa, R_c, tolerance, max_iterations,
+                 relaxation, u, l_out, tau_out, lower, diag, upper, rhs, u_new, history, info):
+    """Newton–Picard solution of the discrete column (module docstring) from the initial guess in u, with
+    Anderson acceleration of depth (history.shape[0] − 2) // 2 (0 = the plain relaxed iteration).
+
+    The map G(u) (``newton_target``) is a Newton step in du/dz but a Picard step in l_m(u), and l_m depends
+    on |u| below (Eq. S3): where u changes sign in a bed (backflow under saltating grains, coarse grains) the
+    plain iteration u ← G(u) cycles (a relative change ~1e-2 forever at Ga = 2000) and an under-relaxed one
+    crawls (ratio ~0.96 per iteration, 1e-6 after 200). Anderson mixing (Walker & Ni 2011, SIAM J. Numer.
+    Anal. 49, 1715): u ← u + β r − Σ_i γ_i (ΔG_i − (1 − β) ΔR_i), r = G(u) − u, γ the least-squares weights of
+    the last differences ΔR, ΔG of r and G; β = relaxation.
     faces (n+1,) [d]; one_minus_phi, f [ρp g~], B [ρp sqrt(g~/d)] (n,); u_prev (n+1,) [sqrt(g~ d)] the profile
     the drag was measured with; rho_f [ρp], nu [sqrt(g~ d³)], tau [ρp g~ d], kappa, R_c [-]; tolerance on
-    max|Δu| / max|u|; relaxation in (0, 1] (u ← u + relaxation (u_Newton − u)).
+    max|Δu| / max|u|; relaxation β in (0, 1].
     In/out: u (n+1,). Out: l_out (n+1,) [d], tau_out (n,) [ρp g~ d] (from the balances, ``stress_from_balance``),
-    info[0] = iterations, info[1] = final relative change. Scratch: lower, diag, upper, rhs, u_new (n,).
+    info[0] = iterations, info[1] = final relative change. Scratch: lower, diag, upper, rhs, u_new (n,),
+    history (2 depth + 2, n).
     Returns STATUS_CONVERGED (0), STATUS_NOT_CONVERGED (1) or STATUS_NOT_FINITE (2).
     """
     n = faces.shape[0] - 1
+    depth = (history.shape[0] - 2) // 2
+    d_res = history[0:depth]
+    d_map = history[depth:2 * depth]
+    res_prev = history[2 * depth]
+    map_prev = history[2 * depth + 1]
+    gamma = np.zeros(max(depth, 1))
+    count = 0
+    slot = -1
     status = STATUS_NOT_CONVERGED
     change = np.inf
     iterations = 0
     u[0] = 0.0
     for it in range(max_iterations):
         iterations = it + 1
-        integrate_mixing_length(faces, u, nu, kappa, R_c, l_out)
-        # Row j − 1 of the system is the balance of node j = 1..n (u_0 = 0 is known), written as
-        # τ_{j−1} − τ_j + ½(F_{j−1} + F_j) = 0 with τ_k ≈ A_k (u_{k+1} − u_k) + R_k (Newton).
-        for r in range(n):
-            diag[r] = 0.0
-            rhs[r] = 0.0
-        for k in range(n):
-            dz = faces[k + 1] - faces[k]
-            m = rho_f * one_minus_phi[k]
-            g0 = (u[k + 1] - u[k]) / dz
-            lc = 0.5 * (l_out[k] + l_out[k + 1])
-            nu_t = lc * lc * abs(g0)
-            a_k = m * (nu + 2.0 * nu_t) / dz
-            r_k = -m * nu_t * g0
-            quarter_b = 0.25 * dz * B[k]
-            src = 0.5 * dz * (f[k] - B[k] * 0.5 * (u_prev[k] + u_prev[k + 1]))
-            # cell k is the cell below node k + 1 (row k) ...
-            diag[k] += a_k + quarter_b
-            lower[k] = -a_k + quarter_b
-            rhs[k] += -r_k - src
-            # ... and the cell above node k (row k − 1)
-            if k >= 1:
-                diag[k - 1] += a_k + quarter_b
-                upper[k - 1] = -a_k + quarter_b
-                rhs[k - 1] += r_k - src
-        # Top row (node n): τ − τ_{n−1} = ½ F_{n−1}  =>  add τ to its right-hand side.
-        rhs[n - 1] += tau
-        upper[n - 1] = 0.0
-        thomas_solve(lower, diag, upper, rhs, u_new)
+        newton_target(faces, one_minus_phi, f, B, u_prev, rho_f, nu, kappa, R_c, tau, u, l_out, lower, diag,
+                      upper, rhs, u_new)
+        # residual r = G(u) − u into rhs (scratch after the solve); differences into the ring
+        for j in range(n):
+            rhs[j] = u_new[j] - u[j + 1]
+        if depth > 0 and it > 0:
+            slot = (slot + 1) % depth
+            for j in range(n):
+                d_res[slot, j] = rhs[j] - res_prev[j]
+                d_map[slot, j] = u_new[j] - map_prev[j]
+            count = min(count + 1, depth)
+        if depth > 0:
+            for j in range(n):
+                res_prev[j] = rhs[j]
+                map_prev[j] = u_new[j]
+        if count > 0:
+            anderson_coefficients(d_res, count, slot, rhs, gamma)
         du_max = 0.0
         u_max = 0.0
         finite = True
         for j in range(1, n + 1):
-            un = u[j] + relaxation * (u_new[j - 1] - u[j])
+            un = u[j] + relaxation * rhs[j - 1]
+            for p in range(count):
+                ip = (slot - p) % depth
+                un -= gamma[p] * (d_map[ip, j - 1] - (1.0 - relaxation) * d_res[ip, j - 1])
             if not math.isfinite(un):
                 finite = False
             d = abs(un - u[j])
@@ -311,7 +416,8 @@ class MixingLengthColumn:
 
     def __init__(self, faces, rho_f: float, nu: float, tau: float, kappa: float = KAPPA,
                  R_c: float = MIXING_LENGTH_RC, tolerance: float = 1e-10, max_iterations: int = 200,
-                 relaxations: tuple[float, ...] = (1.0, 0.5, 0.25), phi_floor: float = PHI_FLOOR):
+                 relaxations: tuple[float, ...] = (1.0, 0.5, 0.25), phi_floor: float = PHI_FLOOR,
+                 anderson_depth: int = ANDERSON_DEPTH):
         faces = np.ascontiguousarray(faces, dtype=np.float64)
         if faces.ndim != 1 or faces.shape[0] < 2:
             raise ValueError("faces must be a 1D array of at least 2 heights [d]")
@@ -334,6 +440,10 @@ class MixingLengthColumn:
         self.phi_floor = float(phi_floor)
         n = self.n_cells
         self._work = [np.empty(n) for _ in range(5)]
+        if int(anderson_depth) < 0:
+            raise ValueError("anderson_depth must be >= 0")
+        self.anderson_depth = int(anderson_depth)
+        self._history = np.zeros((2 * self.anderson_depth + 2, n))
         self._info = np.zeros(2)
         self.last_u: np.ndarray | None = None
         self.retries = 0  # attempts beyond the first, summed over all solves
@@ -401,7 +511,7 @@ class MixingLengthColumn:
             u = u0.copy()
             status = solve_column(self.faces, one_minus_phi, f_a, b_a, u_prev_a, self.rho_f, self.nu, self.tau,
                                   self.kappa, self.R_c, self.tolerance, self.max_iterations, relaxation,
-                                  u, l_m, tau_f, lower, diag, upper, rhs, u_new, self._info)
+                                  u, l_m, tau_f, lower, diag, upper, rhs, u_new, self._history, self._info)
             if status == STATUS_CONVERGED:
                 self.last_u = u.copy()
                 return FluidProfile(z=self.faces.copy(), u=u, l_m=l_m, tau_f=tau_f, phi=phi_a.copy(),

@@ -1,5 +1,8 @@
-"""Steady mixing-length column (Eqs. S1–S3): wall law, grid convergence, oracle, balance, dense beds."""
+"""Steady mixing-length column (Eqs. S1–S3): wall law, grid convergence, oracle, balance, dense beds,
+coarse grains at large Ga."""
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -175,3 +178,61 @@ def test_phi_close_to_one_is_clipped():
     phi = np.where(cell_centers(faces) < 2.0, 1.0, 0.0)
     p = MixingLengthColumn(faces, RHO_F, NU, TAU).solve(phi, 0.0, 0.0)
     assert np.all(np.isfinite(p.u)) and p.u[-1] > 0.0
+
+
+# ------------------------------------------------------------------------ coarse grains: large Ga (issue 10)
+COARSE_BED = Path(__file__).parent / "data" / "coarse_bed_column.npz"
+LARGE_GA_CASES = [(2.65, 2000.0, 0.5), (2.65, 1e4, 0.5), (2000.0, 2000.0, 0.05), (2000.0, 1e4, 0.05)]
+
+
+def coarse_bed_inputs(s, Ga, Theta):
+    """(faces, φ, f, B, u_prev, ρf, ν, τ) of the captured coupled call (data/coarse_bed_column.npz: s = 2.65,
+    Ga = 2000, Θ = 0.5, a bed with backflow under saltating gravel, on which the solver once stalled),
+    carried to (s, Ga, Θ): φ kept, f ∝ τ, u_prev ∝ u* = sqrt(sΘ), B ∝ τ/u* (so f − B ū_prev keeps its shape);
+    Ga enters through ν = sqrt(s)/Ga only."""
+    d = np.load(COARSE_BED)
+    meta = json.loads(str(d["meta"]))
+    tau_ratio = Theta / meta["Theta"]
+    u_ratio = math.sqrt(s * Theta / (meta["s"] * meta["Theta"]))
+    return (d["faces"], d["phi"], d["f"] * tau_ratio, d["B"] * tau_ratio / u_ratio, d["u_prev"] * u_ratio,
+            1.0 / s, math.sqrt(s) / Ga, Theta)
+
+
+def check_solution(p, faces, phi, f, B, u_prev, rho_f, nu, tau):
+    """The discrete equations hold: the node balances to round-off, Eq. S2 in every cell."""
+    dz = cell_widths(faces)
+    F = dz * (f + B * (0.5 * (p.u[1:] + p.u[:-1]) - 0.5 * (u_prev[1:] + u_prev[:-1])))
+    assert abs(tau - (p.tau_f[0] - 0.5 * F[0] + F.sum())) < 1e-12 * tau
+    g = np.diff(p.u) / dz
+    lc = 0.5 * (p.l_m[1:] + p.l_m[:-1])
+    stress = rho_f * np.maximum(1.0 - phi, 1e-3) * (nu + lc ** 2 * np.abs(g)) * g
+    # Eq. S2 holds to the convergence tolerance of u (1e-8 of max u): |dτ| <~ (2 tol max u / dz) d tau/dg
+    np.testing.assert_allclose(p.tau_f, stress, rtol=0, atol=1e-5 * tau)
+
+
+def test_coarse_bed_column_converges():
+    """The captured call itself, as a run makes it (tolerance 1e-8 and 200 iterations of fluid.tolerance and
+    fluid.max_iterations, warm start = u_prev): before Anderson mixing it failed at all three relaxations
+    (relative change 7.2e-3, 1.0e-6, 3.2e-6 after 200 iterations: a cycle at 1, a crawl from the cold
+    restart at 0.5 and 0.25) and the run exited 3."""
+    faces, phi, f, B, u_prev, rho_f, nu, tau = coarse_bed_inputs(2.65, 2000.0, 0.5)
+    col = MixingLengthColumn(faces, rho_f, nu, tau, tolerance=1e-8, max_iterations=200)
+    col.last_u = u_prev.copy()
+    p = col.solve(phi, f, B)
+    assert col.retries == 0 and p.iterations <= 50, (col.retries, p.iterations)
+    check_solution(p, faces, phi, f, B, u_prev, rho_f, nu, tau)
+    assert np.min(p.u) < 0.0  # the backflow in the bed that makes l_m(|u|) non-smooth is there
+
+
+@pytest.mark.parametrize("s,Ga,Theta", LARGE_GA_CASES)
+def test_column_converges_at_large_Ga_without_retry(s, Ga, Theta):
+    """Coarse grains in water (s = 2.65) and in air (s = 2000) at Ga = 2000 and 1e4: the first attempt
+    (relaxation 1, warm start) converges to 1e-10 within 60 iterations (measured 9-20), with no retry.
+    Before Anderson mixing the plain iteration cycled (Ga = 2000), crawled (s = 2.65, Ga = 1e4: 1.2e-5 after 60,
+    126 iterations to 1e-8); s = 2000, Ga = 1e4 converged in 18 before as well."""
+    faces, phi, f, B, u_prev, rho_f, nu, tau = coarse_bed_inputs(s, Ga, Theta)
+    col = MixingLengthColumn(faces, rho_f, nu, tau, tolerance=1e-10, max_iterations=60, relaxations=(1.0,))
+    col.last_u = u_prev.copy()
+    p = col.solve(phi, f, B)
+    assert p.residual < 1e-10
+    check_solution(p, faces, phi, f, B, u_prev, rho_f, nu, tau)
