@@ -307,11 +307,6 @@ def analyze_run(run, start: int | None = None, stop: int | None = None, stride: 
     return prof, res
 
 
-# NOTE to whoever edits this file for issue 10 item 25 (one z_r rule), from the engineer of items 11/17/18/21:
-# at 18:56:56 UTC my edit script truncated this file by mistake. Restored at ~19:00: HEAD + your hunks I had
-# seen (docstring, TransportResult z_r_snapshots/M_star_snapshots/bed_surface_source, analyze_samples z_r=).
-# Your changes from here on (analyze_run_split / analyze_run with bed_surface_from_rows) were lost: please
-# re-apply them, and delete this note. Sorry.
 def analyze_run_split(run, start: int | None = None, stop: int | None = None, stride: int = 1,
                       rule: BinningRule = BinningRule(), zc_offset: float = 0.0,
                       zr_window: float = ZR_WINDOW):
@@ -319,15 +314,31 @@ def analyze_run_split(run, start: int | None = None, stop: int | None = None, st
     split = the window mean of ``/profiles_onthefly`` (``onthefly.OnTheFlyProfiles``) when run.h5 has rows in
     the window, else the snapshot ``Profiles`` (``res.dissipation_split_source`` says which). Pass the third
     item to ``scaling.fit_scaling`` and ``plots.fig2``."""
+    import dataclasses
+
+    from demcouple.bed_surface import bed_surface_from_rows
+
     first = run.steady_start() if start is None else start
 
     def samples():
         return run.snapshots(first, stop, stride)
 
+    t_from, t_to = analysis_window(run, first, stop)
+    rows = run.onthefly_rows()
+    # summary.json's z_r and M* rule on the same rows (TransportResult docstring: bed_surface_source)
+    surface = bed_surface_from_rows(rows, t_from, t_to, zr_window) if rows is not None else None
     prof, res = analyze_samples(samples, run.mass, run.radius, run.area, run.s, run.Ga, run.Theta, run.slope_deg,
                                 rule=rule, zc_offset=zc_offset, added_mass_ratio=run.added_mass_correction,
-                                fixed=run.fixed, zr_window=zr_window)
-    import dataclasses
+                                fixed=run.fixed, zr_window=zr_window,
+                                z_r=surface.z_r if surface is not None else None)
+    if surface is not None:
+        m, m_err = surface.M_star, surface.M_star_err
+        vx_star = res.Q_star / m if m > 0 else float("nan")
+        vx_err = (abs(vx_star) * math.hypot(res.Q_star_err / res.Q_star, m_err / m)
+                  if m > 0 and res.Q_star != 0 else float("nan"))
+        res = dataclasses.replace(res, M=m, M_star=m, M_star_err=m_err, vx=vx_star * math.sqrt(run.s),
+                                  vx_star=vx_star, vx_star_err=vx_err, bed_surface_source="profiles_onthefly",
+                                  z_r_onthefly=surface.z_r)
 
     fl = run.fluid
     if {"t", "z", "tau_f"} <= set(fl) and run.n_snapshots > first and fl["t"].size:
@@ -336,11 +347,9 @@ def analyze_run_split(run, start: int | None = None, stop: int | None = None, st
             zc = 0.5 * (fl["z"][1:] + fl["z"][:-1])
             tau_f = float(np.interp(res.z_r, zc, fl["tau_f"][sel].mean(axis=0)))
             res = dataclasses.replace(res, tau_f_zr=tau_f)
-    t_from, t_to = analysis_window(run, first, stop)
     eq2 = every_step_energy_balance(run.timeseries, t_from, t_to, run.s, run.slope_deg)
     if eq2 is not None:
         res = dataclasses.replace(res, **eq2)
-    rows = run.onthefly_rows()
     split = prof
     if rows is not None:
         from .onthefly import onthefly_profiles, select_rows
@@ -354,9 +363,6 @@ def analyze_run_split(run, start: int | None = None, stop: int | None = None, st
                 momentum_residual_zz=float(np.nanmax(mres[:, 2])) if mres.size else float("nan"),
                 momentum_residual_zx=float(np.nanmax(mres[:, 0])) if mres.size else float("nan"))
             res = with_split(res, fly, res.z_c, "profiles_onthefly")
-            from .onthefly import merged_for_zr
-
-            res = dataclasses.replace(res, z_r_onthefly=reference_height(*merged_for_zr(fly), zr_window))
             split = fly
     return prof, res, split
 
