@@ -167,12 +167,15 @@ def cmd_run(args) -> int:
         return _error(str(exc))
     except FileNotFoundError:
         return _error(f"{scene_path}: no such scene file")
-    if not resume:
-        problem = _prepare_run_dir(out, args.force)
-        if problem:
-            return _error(problem)
-        (out / "scene.resolved.toml").write_text(scene.to_toml())
-    _setup_logging(out, args.quiet)
+    try:
+        if not resume:
+            problem = _prepare_run_dir(out, args.force)
+            if problem:
+                return _error(problem)
+            (out / "scene.resolved.toml").write_text(scene.to_toml())
+        _setup_logging(out, args.quiet)
+    except OSError as exc:  # not a folder, not writable, disk full
+        return _error(f"--out {out}: cannot write the run folder ({exc.strerror or exc}); choose another folder")
     log = logging.getLogger("demcouple")
     return _run(scene, out, resume, args, log)
 
@@ -206,6 +209,7 @@ def _run_stages(scene, out: Path, resume: bool, args, log, stop: _StopRequest, s
     from demcouple.progress import ProgressBar
     from demcouple.simulation import Simulation, SimulationError, make_state
 
+    stage[0] = "describing the scene"
     _describe(scene, log)
     meta = arrays = None
     if resume:

@@ -82,6 +82,20 @@ PERIODS_PER_CONTACT_DISTANCE = 2.0  # [-]
 _MATERIAL_CONSISTENCY_RTOL = 1e-9
 
 
+def ballistic_top_height(physics: "Physics", domain: "Domain") -> float:
+    """Height [d] below which the top wall is at risk: the bed estimate + AUTO_HEIGHT_MARGIN x the largest
+    measured rise TOP_RISE_PER_U_STAR_SQUARED u*^2/g~ (constants.py; a launch at w rises w^2/(2 g~), w ~ u*)."""
+    rise = C.TOP_RISE_PER_U_STAR_SQUARED * physics.u_star**2
+    return domain.bed_height_estimate + C.AUTO_HEIGHT_MARGIN * rise
+
+
+def auto_domain_height(physics: "Physics", domain: "Domain") -> float:
+    """``domain.height = "auto"`` [d]: ``ballistic_top_height``, and at least AUTO_HEIGHT_MIN_HEADROOM above the
+    bed estimate (rounded up to a whole d)."""
+    top = max(ballistic_top_height(physics, domain), domain.bed_height_estimate + C.AUTO_HEIGHT_MIN_HEADROOM)
+    return float(math.ceil(top))
+
+
 def quasi2d_width_range(polydispersity: float) -> tuple[float, float]:
     """Range [lo, hi] [d] of the quasi-2D slab width W that holds one layer of grains of diameters (1 +- p) d.
 
@@ -403,7 +417,7 @@ class Domain(_Section):
     width: float = 1.0  # [d] quasi2d: slab width of the averaging area; 3d: periodic width (>= 2)
     bed_layers: float | None = None  # [d] bed thickness in layers (default 8.5 when n_particles is absent)
     n_particles: int | None = None  # [-] number of grains (alternative to bed_layers)
-    height: float = 100.0  # [d] reflective top wall
+    height: float | str = "auto"  # [d] reflective top wall, or "auto" (the scene's ballistic bound, Scene)
 
     def _validate(self) -> None:
         k = self._key
@@ -436,6 +450,10 @@ class Domain(_Section):
                    meaning=f"the bed thickness in layers (the glued bottom layer takes {n_glued} of the "
                            f"{self.n_particles_resolved} grains)",
                    fix="at least one mobile grain above it; or give domain.n_particles")
+        if isinstance(self.height, str):
+            if self.height != "auto":
+                raise _err(k("height"), self.height, 'must be "auto" or a number [d] (the reflective top wall)')
+            return  # resolved by Scene (auto_domain_height needs u*)
         _range(k("height"), self.height, self.bed_height_estimate + MIN_HEADROOM,
                meaning=f"the top wall height in d (bed height estimate {self.bed_height_estimate:.4g} d "
                        f"+ {MIN_HEADROOM:g} d headroom)",
@@ -813,6 +831,8 @@ class Scene:
     run: RunControl = field(default_factory=RunControl)
     fluid: Fluid = field(default_factory=Fluid)
     material: Material | None = None
+    # True when domain.height was "auto" (then resolved here; Scene.replace recomputes it)
+    height_auto: bool = field(default=False, init=False, compare=False, repr=False)
 
     def __post_init__(self):
         for name, cls in _SECTIONS.items():
@@ -831,6 +851,10 @@ class Scene:
                     raise _err(f"physics.{name}", given,
                                f"disagrees with {value!r} computed from [material]; remove physics.s, Ga and "
                                f"Theta when [material] is given (they are computed from it)")
+        if self.domain.height == "auto":
+            height = auto_domain_height(self.physics, self.domain)
+            object.__setattr__(self, "domain", dataclasses.replace(self.domain, height=height))
+            object.__setattr__(self, "height_auto", True)
         self._check_periods_and_slab()
         if self.fluid.grid_top is None:
             object.__setattr__(self, "fluid", dataclasses.replace(self.fluid, grid_top=float(self.domain.height)))
@@ -899,6 +923,20 @@ class Scene:
         ParticleState and of the every-step added-mass force."""
         return self.physics.added_mass_ratio if self.added_mass_enabled else 0.0
 
+    @property
+    def top_wall_bound(self) -> float:
+        """``ballistic_top_height`` of this scene [d]: a top wall below it may be reached (``height_warning``)."""
+        return ballistic_top_height(self.physics, self.domain)
+
+    def height_warning(self) -> str | None:
+        """One line when an explicit ``domain.height`` lies below ``top_wall_bound`` (logged in run.log), else None."""
+        if self.domain.height >= self.top_wall_bound:
+            return None
+        return (f"domain.height = {self.domain.height:g} d is below the ballistic bound {self.top_wall_bound:.0f} d "
+                f"of this scene (bed estimate + {C.AUTO_HEIGHT_MARGIN:g} x {C.TOP_RISE_PER_U_STAR_SQUARED:g} u*^2, "
+                f"u* = {self.physics.u_star:.3g}): grains may reach the top wall, and summary.json then says "
+                f"clean = false; omit domain.height (or set \"auto\") for {auto_domain_height(self.physics, self.domain):g} d")
+
     def resolved(self) -> dict[str, Any]:
         """Derived values written under ``resolved`` by :meth:`to_dict` (ignored when loading)."""
         p, dm = self.physics, self.domain
@@ -910,6 +948,8 @@ class Scene:
             "stability_limit_tangential": self.numerics.stability_limits(p)["tangential"],
             "n_particles": dm.n_particles_resolved,
             "bed_height_estimate": dm.bed_height_estimate,
+            "height_auto": self.height_auto,
+            "height_ballistic_bound": self.top_wall_bound,
             "area": dm.area,
             "rho_f": p.rho_f,
             "nu": p.nu,
@@ -985,7 +1025,11 @@ class Scene:
                 mat = _build(Material, mat, "material")
             s, ga, th = mat.dimensionless()
             kwargs["physics"] = dataclasses.replace(kwargs["physics"], s=s, Ga=ga, Theta=th)
-        if "domain" in section_overrides and "fluid" not in section_overrides:
+        domain_given = section_overrides.get("domain")
+        height_given = domain_given is not None and (not isinstance(domain_given, Mapping) or "height" in domain_given)
+        if self.height_auto and not height_given:  # an automatic height follows the new scene
+            kwargs["domain"] = dataclasses.replace(kwargs["domain"], height="auto")
+        if ("domain" in section_overrides or self.height_auto) and "fluid" not in section_overrides:
             if self.fluid.grid_top == self.domain.height:
                 kwargs["fluid"] = dataclasses.replace(self.fluid, grid_top=None)
         return Scene(**kwargs)

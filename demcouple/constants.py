@@ -37,3 +37,12 @@ DEFAULT_DT_FRACTION = 1.0 / 20.0  # [-] dt = fraction * binary contact time of t
 # --- Packing references (used by tests and bed preparation) ---
 RANDOM_CLOSE_PACKING_3D = 0.64  # [-] monodisperse spheres, Scott & Kilgour 1969
 RANDOM_CLOSE_PACKING_2D_DISKS = 0.82  # [-] area fraction of 2D disks, Berryman 1983 / O'Hern et al. 2003
+
+# --- Top wall: the automatic domain.height (issue 10 item 26; docs/scene_reference.md, "The top wall") ---
+# A grain leaving the bed upwards at w rises w^2/(2 g~); in saltation w scales with u*, so the rise scales
+# with u*^2/g~. TOP_RISE_PER_U_STAR_SQUARED is the largest (grain top - bed height estimate)/(u*^2/g~) measured
+# in real aeolian runs (benchmarks/top_wall_height.py); the automatic top wall is AUTO_HEIGHT_MARGIN times
+# that rise above the bed estimate, and at least AUTO_HEIGHT_MIN_HEADROOM above it (bedload, low u*).
+TOP_RISE_PER_U_STAR_SQUARED = 1.5  # [-] measured maximum
+AUTO_HEIGHT_MARGIN = 2.0  # [-]
+AUTO_HEIGHT_MIN_HEADROOM = 50.0  # [d]

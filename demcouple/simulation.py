@@ -134,6 +134,8 @@ class Simulation:
         self.coupling_seconds = 0.0
         self.dem_seconds = 0.0
         self.warned = set()
+        # highest grain top z + r seen at the time-series samples [d] (summary.json z_max_reached)
+        self.z_max_reached = float(np.max(state.position[:, 2] + state.radius)) if n else 0.0
 
     # ------------------------------------------------------------------ outputs
     def open_outputs(self, counts: dict | None = None) -> None:
@@ -249,6 +251,13 @@ class Simulation:
             self.warned.add("top")
             log.warning("t = %.2f: grains within 2 d of the top wall (domain.height = %g): raise domain.height",
                         self.time, self.state.box.height)
+        s = self.state
+        self.z_max_reached = max(self.z_max_reached, float(np.max(s.position[:, 2] + s.radius)))
+        if self.dem.top_wall_contacts > 0 and "top_contact" not in self.warned:
+            self.warned.add("top_contact")
+            log.warning("t = %.2f: a grain touched the top wall (domain.height = %g): this run is not clean "
+                        "(summary.json clean = false); raise domain.height or omit it for the automatic height",
+                        self.time, s.box.height)
 
     def flush_samples(self) -> None:
         if self.writer is not None and self._pending["t"]:
@@ -441,6 +450,7 @@ class Simulation:
                "wall_seconds": self.wall_seconds(), "dem_seconds": self.dem_seconds,
                "fluid_seconds": self.fluid_seconds, "coupling_seconds": self.coupling_seconds,
                "code_version": __version__,
+               **self.top_wall_summary(),
                "units": {"Q_star": "Q/(rho_p d sqrt(s g~ d))", "M_star": "M/(rho_p d)", "vx_star": "v/sqrt(s g~ d)",
                          "t": "sqrt(d/g~)"}}
         reasons: dict[str, str] = {}  # why a number is not determined (summary.json: null + null_reasons)
@@ -488,6 +498,22 @@ class Simulation:
             reasons["vx_star_err"] = "Q_star = 0: no relative error of vx = Q/M"
         out[NULL_REASONS] = {k: v for k, v in reasons.items() if not _finite(out.get(k))}
         return out
+
+    def top_wall_summary(self) -> dict:
+        """Did grains reach the reflective top? ``z_max_reached``: the highest grain top at the time-series
+        samples [d] (near a hop's apex z moves g~ dt_s^2/8 between samples), or domain.height once a grain was
+        reflected; ``n_top_wall_contacts``: reflections (integrators.kick_drift); ``clean``: false when the top was
+        touched (the paper's top is never reached), with the reason in ``clean_reason``."""
+        height = float(self.state.box.height)
+        hits = int(self.dem.top_wall_contacts)
+        z_max = height if hits else min(self.z_max_reached, height)
+        reason = None
+        if hits:
+            reason = (f"grains touched the reflective top wall {hits} times (domain.height = {height:g} d, ballistic "
+                      f"bound {self.scene.top_wall_bound:.0f} d): raise domain.height or omit it for the automatic "
+                      f"height")
+        return {"domain_height": height, "z_max_reached": z_max, "n_top_wall_contacts": hits,
+                "clean": hits == 0, "clean_reason": reason}
 
     def _bed_surface_from_profiles(self, out: dict, t_from: float) -> None:
         """Replace the provisional M* of ``out`` by the paper's: M* = ∫_{z_r}^top φ dz with z_r the maximum of

@@ -136,6 +136,13 @@ def test_existing_run_folder_needs_force(finished, options, tmp_path):
     assert json.loads((out / "summary.json").read_text())["steps"] > 0
 
 
+def test_run_folder_that_cannot_be_written_is_a_one_line_error(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("mine")
+    assert_one_line_error(cli("run", SCENE, "--out", blocker / "run", "--quiet"), "--out", "cannot write")
+    assert blocker.read_text() == "mine"
+
+
 def test_resume_of_a_folder_that_is_no_run(tmp_path):
     assert_one_line_error(cli("run", "--resume", tmp_path), "scene.resolved.toml")
     assert_one_line_error(cli("run", SCENE, "--resume", tmp_path), "--resume")

@@ -28,8 +28,10 @@ def kick_drift(position, velocity, omega, force, torque, mass, inv_mass, inv_ine
     Also writes the predicted end-of-step velocities v_half + dt/2 a(t) (and spins), which the velocity-
     dependent contact forces (dashpot, tangential spring) use: with the half-step velocity instead, the
     restitution has an O(dt) error (3 % for e = 0.5 at dt = t_c/20); with the prediction it is O(dt^2).
+    Returns the number of grains reflected at the top wall in this step (top-wall contacts).
     """
     n = position.shape[0]
+    top_hits = 0
     for i in prange(n):
         if fixed[i] != 0:
             continue
@@ -49,10 +51,12 @@ def kick_drift(position, velocity, omega, force, torque, mass, inv_mass, inv_ine
                 position[i, 1] = y - width * (y // width)
         top = height - radius[i]
         if position[i, 2] > top:
+            top_hits += 1
             position[i, 2] = 2.0 * top - position[i, 2]
             if velocity[i, 2] > 0.0:
                 velocity[i, 2] = -velocity[i, 2]
                 velocity_predicted[i, 2] = -velocity_predicted[i, 2]
+    return top_hits
 
 
 @jit_parallel

@@ -39,6 +39,7 @@ class DEMSystem:
         self.neighbors = NeighborList(state, skin)
         self.wall_spring = np.zeros((state.n, 3))
         self.wall_overlap = np.zeros(state.n)
+        self.top_wall_contacts = 0  # grains reflected at the top wall so far (integrators.kick_drift)
         self.velocity_predicted = state.velocity.copy()
         self.omega_predicted = state.omega.copy()
         self.compute_forces()
@@ -60,9 +61,9 @@ class DEMSystem:
         """Half kick, drift, neighbour update, forces at the new positions."""
         s = self.state
         box = s.box
-        kick_drift(s.position, s.velocity, s.omega, s.force, s.torque, s.mass, s.inv_mass, s.inv_inertia,
-                   s.fixed, self.gravity, self.dt, box.length, box.width, box.height, s.radius,
-                   self.velocity_predicted, self.omega_predicted)
+        self.top_wall_contacts += kick_drift(s.position, s.velocity, s.omega, s.force, s.torque, s.mass, s.inv_mass,
+                                             s.inv_inertia, s.fixed, self.gravity, self.dt, box.length, box.width,
+                                             box.height, s.radius, self.velocity_predicted, self.omega_predicted)
         if self.neighbors.needs_rebuild(s):
             self.neighbors.build(s)
         self.compute_forces()

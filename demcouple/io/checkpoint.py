@@ -57,6 +57,7 @@ def save_checkpoint(sim, path=None) -> Path:
         "counts": sim.writer.counts() if sim.writer is not None else None,
         "n_particles": s.n,
         "dissipation_sums": list(sim.dissipation_sums),
+        "top_wall_contacts": int(sim.dem.top_wall_contacts), "z_max_reached": float(sim.z_max_reached),
     }
     arrays = {"position": s.position, "velocity": s.velocity, "omega": s.omega, "force": s.force,
               "torque": s.torque, "radius": s.radius, "fixed": s.fixed, "wall_spring": sim.dem.wall_spring,
@@ -194,6 +195,8 @@ def _restore(sim, meta: dict, arrays: dict) -> None:
     sim.series = {name: list(arrays["series_" + name]) for name in TIMESERIES}
     sim.dissipation_sums = [float(meta["dissipation_sums"][0]), float(meta["dissipation_sums"][1]),
                             int(meta["dissipation_sums"][2])]
+    sim.dem.top_wall_contacts = int(meta.get("top_wall_contacts", 0))  # absent in checkpoints before issue 10
+    sim.z_max_reached = float(meta.get("z_max_reached", sim.z_max_reached))
     if getattr(sim, "profile_sums", None) is not None:
         sim.profile_sums.load_state_dict(arrays, sim.time)
     if sim.fluid is not None:
