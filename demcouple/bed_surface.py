@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from demcouple.statistics import block_average
+from demcouple.statistics import mean_with_error
 
 ZR_WINDOW = 0.25  # [d] half-width of the local line fit that gives d<v_x>/dz for z_r
 PHI_DENSE = 0.1  # boxes with phi below this are rarefied and get merged (as postprocess.profiles.BinningRule)
@@ -172,7 +172,7 @@ def bed_surface_from_rows(rows: dict, t_from: float = -math.inf, t_to: float = m
 
     The window mean of each field weights the rows by their sample counts; z_r = ``reference_height`` of
     ``surface_boxes``; M* = the same weighted mean of each row's ``load_above``, its standard error from
-    ``statistics.block_average`` of the rows (16 or more; else the naive error). None when the window holds
+    ``statistics.mean_with_error`` of the rows (the estimator of summary.json and postprocess). None when the window holds
     fewer than ``min_rows`` rows or z_r is not finite (no shear in the window)."""
     sel = rows_in_window(rows, t_from, t_to)
     if sel.size < min_rows:
@@ -184,9 +184,6 @@ def bed_surface_from_rows(rows: dict, t_from: float = -math.inf, t_to: float = m
     if not math.isfinite(z_r):
         return None
     load = load_above(rows["edges"], np.asarray(rows["phi"], float)[sel], z_r)
-    if load.size >= 16:
-        err = float(block_average(load).std_error)
-    else:
-        err = float(load.std() / math.sqrt(load.size))
+    err = float(mean_with_error(load).std_error)
     return BedSurface(z_r=z_r, M_star=float(w @ load / w.sum()), M_star_err=err, load=load, rows=sel,
                       t_from=float(t0[0]), t_to=float(t[-1]))

@@ -22,7 +22,7 @@ from demcouple.diagnostics import energy_balance_residual
 from demcouple.profile_sums import ProfileSums
 from demcouple.schedules import TimeInterval, WallTimeInterval
 from demcouple.state import Box, ParticleState
-from demcouple.statistics import block_average, detect_steady_state, hold_steady_state, relative_error_reached
+from demcouple.statistics import detect_steady_state, hold_steady_state, mean_with_error, relative_error_reached
 
 log = logging.getLogger(__name__)
 
@@ -460,19 +460,23 @@ class Simulation:
         for key, name in (("Q_star", "Q_star"), ("M_star", "M_star"), ("D_c_star", "D_c_star"),
                           ("D_d_star", "D_d_star")):
             x = np.asarray(self.series[name])[sel]
-            x = x[np.isfinite(x)]
-            if x.size >= 16:
-                ba = block_average(x)
-                out[key], out[key + "_err"] = float(ba.mean), float(ba.std_error)
-            elif x.size >= 2:
-                out[key], out[key + "_err"] = float(x.mean()), float(x.std() / math.sqrt(x.size))
-            elif x.size == 1:
-                out[key], out[key + "_err"] = float(x[0]), float("nan")
+            ba = mean_with_error(x)  # statistics.py: the one estimator of the summary and postprocess
+            n = int(np.count_nonzero(np.isfinite(x)))
+            out[key], out[key + "_err"] = float(ba.mean), float(ba.std_error)
+            # item 23: whether the blocking found a plateau, and the window's effective number of samples
+            out[key + "_err_converged"] = bool(ba.converged)
+            out[key + "_n_effective"] = float(n / ba.correlation_time) if n >= 2 else float("nan")
+            if n >= 2 and not ba.converged and key in ("Q_star", "M_star"):
+                log.warning("%s: the window t >= %.4g holds ~%.0f independent samples, too few for a converged "
+                            "error estimate; %s_err = %.2g is likely low (run longer)", name, t_from,
+                            out[key + "_n_effective"], key, out[key + "_err"])
+            if n == 1:
                 reasons[key + "_err"] = f"one sample of {name} at t >= {t_from:.4g}: no error estimate (run longer)"
-            else:
-                out[key], out[key + "_err"] = float("nan"), float("nan")
+            elif n == 0:
                 reasons[key] = reasons[key + "_err"] = (f"no sample of {name} at t >= {t_from:.4g} "
                                                         f"(t_end = {self.time:.4g}): run longer")
+            if n < 2:
+                reasons[key + "_n_effective"] = reasons[key + "_err"]
         self._bed_surface_from_profiles(out, t_from)
         if not math.isfinite(out["z_r"]):
             reasons["z_r"] = (f"z_r not determined: the on-the-fly profile rows from t = {t_from:.4g} to "

@@ -15,6 +15,7 @@ import numpy as np
 
 from demcouple.bed_surface import ZR_WINDOW, reference_height
 from demcouple.diagnostics import energy_balance_residual, eq2_power_input
+from demcouple.statistics import mean_with_error
 
 from .profiles import BinningRule, Profiles, ProfileAccumulator, make_edges
 
@@ -106,14 +107,12 @@ class TransportResult:
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
 
 
-def block_sem(x: np.ndarray, n_blocks: int = 10) -> float:
-    """Standard error of the mean of a correlated series by averaging over ``n_blocks`` contiguous blocks."""
-    x = np.asarray(x, float)
-    nb = min(n_blocks, x.size)
-    if nb < 2:
-        return float("nan")
-    blocks = np.array([b.mean() for b in np.array_split(x, nb)])
-    return float(blocks.std(ddof=1) / math.sqrt(nb))
+def block_sem(x: np.ndarray, n_blocks: int | None = None) -> float:
+    """Standard error of the mean of a correlated series: ``demcouple.statistics.mean_with_error``, the estimator
+    of summary.json (blocking grown to its plateau; NaN for fewer than 2 finite samples). ``n_blocks`` is kept
+    for callers and ignored: a fixed number of blocks gave errors too small when the blocks were shorter than
+    the correlation time (issue 10 item 23)."""
+    return float(mean_with_error(x).std_error)
 
 
 def bed_elevation(prof: Profiles, window: float = ZR_WINDOW) -> float:
@@ -254,14 +253,8 @@ def analyze_samples(samples: Callable[[], Iterable], mass, radius, area: float, 
     rs = math.sqrt(s)
     Q, M, Dc, Dd = Q_t.mean(), M_t.mean(), Dc_t.mean(), Dd_t.mean()
     vx = Q / M if M > 0 else float("nan")
-    # error of vx = Q/M from the per-block ratio
-    vx_err = float("nan")
-    if M > 0 and n_s >= 2:
-        nb = min(n_blocks, n_s)
-        qb = np.array([b.mean() for b in np.array_split(Q_t, nb)])
-        mb = np.array([b.mean() for b in np.array_split(M_t, nb)])
-        lin = (qb - vx * mb) / M  # delta method on the block means
-        vx_err = float(lin.std(ddof=1) / math.sqrt(nb))
+    # error of vx = Q/M: delta method, the standard error of the mean of (Q(t) - vx M(t)) / M
+    vx_err = block_sem((Q_t - vx * M_t) / M) if M > 0 and n_s >= 2 else float("nan")
     half = eq2_power_input(Q_t, slope_deg)  # paper Eq. (2), the formula of summary.json (diagnostics.py)
     res_t = half - Dc_t - Dd_t
     half_mean = half.mean()

@@ -123,6 +123,16 @@ def test_mean_with_error_edges():
     assert mean_with_error(np.append(x, np.inf)) == block_average(x)
 
 
+def test_one_estimator_for_summary_and_postprocess():
+    """summary.json (simulation.py, bed_surface.py) and `demcouple analyze` (postprocess.transport.block_sem) give
+    the same error for the same series (before: postprocess used 10 fixed blocks, 0.128 here against 0.139)."""
+    from postprocess.transport import block_sem
+
+    x = ar1_ensemble(1, 800, 139.0 / 141.0, np.random.default_rng(9))[0]
+    assert block_sem(x) == mean_with_error(x).std_error
+    assert math.isnan(block_sem([1.0]))
+
+
 def test_drift_does_not_converge():
     t = np.linspace(0.0, 1.0, 4096)
     ba = block_average(t + 0.01 * np.random.default_rng(3).standard_normal(t.size))
