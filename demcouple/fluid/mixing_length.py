@@ -54,8 +54,11 @@ from demcouple.coupling.backends import FluidProfile, FluidSolverError
 logger = logging.getLogger(__name__)
 
 PHI_FLOOR = 1e-3  # [-] floor of 1 − φ: φ → φmax (or a lattice slab with φ ≈ 1) must not zero the viscosity
-ANDERSON_DEPTH = 2  # [-] differences kept by the Anderson mixing of solve_column (measured: 2 converges in
-# 19-26 iterations at s = 2.65, Ga = 2000 from warm and cold starts where depth 5 and 10 need 20-40)
+ANDERSON_DEPTH = 2  # [-] differences kept by the Anderson mixing of solve_column
+ANDERSON_RESTART_RATIO = 0.9  # [-] drop the history when the residual falls by less than this per iteration
+# Measured on two captured coarse-bed calls (s = 2.65, Ga = 2000) and three rescaled ones (Ga = 1e4, s = 2000),
+# warm and cold starts, to 1e-10: depth 2 with this restart 11-40 iterations in all ten; without the restart
+# two stall (5e-4 after 400); depth 3 with it two stall; plain iteration (depth 0) three cycle (4e-2, 7e-3).
 STATUS_CONVERGED = 0
 STATUS_NOT_CONVERGED = 1
 STATUS_NOT_FINITE = 2
@@ -319,7 +322,7 @@ def anderson_coefficients(d_res, count, slot, res, gamma):
 
 @jit
 def solve_column(faces, one_minus_phi, f, B, u_prev, rho_f, nu, tau, kappa, R_c, tolerance, max_iterations,
-                 relaxation, u, l_out, tau_out, lower, diag, upper, rhs, u_new, history, info):
+                 relaxation, restart_ratio, u, l_out, tau_out, lower, diag, upper, rhs, u_new, history, info):
     """Newton–Picard solution of the discrete column (module docstring) from the initial guess in u, with
     Anderson acceleration of depth (history.shape[0] − 2) // 2 (0 = the plain relaxed iteration).
 
@@ -328,7 +331,10 @@ def solve_column(faces, one_minus_phi, f, B, u_prev, rho_f, nu, tau, kappa, R_c,
     plain iteration u ← G(u) cycles (a relative change ~1e-2 forever at Ga = 2000) and an under-relaxed one
     crawls (ratio ~0.96 per iteration, 1e-6 after 200). Anderson mixing (Walker & Ni 2011, SIAM J. Numer.
     Anal. 49, 1715): u ← u + β r − Σ_i γ_i (ΔG_i − (1 − β) ΔR_i), r = G(u) − u, γ the least-squares weights of
-    the last differences ΔR, ΔG of r and G; β = relaxation.
+    the last differences ΔR, ΔG of r and G; β = relaxation. Safeguard: when max|r|/max|G| does not fall
+    below restart_ratio times its previous value, the history is dropped and the step is the plain relaxed
+    one (without it Anderson itself stalls on some beds, 5e-4 after 400 iterations, where plain iteration
+    converges in 65).
     faces (n+1,) [d]; one_minus_phi, f [ρp g~], B [ρp sqrt(g~/d)] (n,); u_prev (n+1,) [sqrt(g~ d)] the profile
     the drag was measured with; rho_f [ρp], nu [sqrt(g~ d³)], tau [ρp g~ d], kappa, R_c [-]; tolerance on
     max|Δu| / max|u|; relaxation β in (0, 1].
@@ -346,6 +352,7 @@ def solve_column(faces, one_minus_phi, f, B, u_prev, rho_f, nu, tau, kappa, R_c,
     gamma = np.zeros(max(depth, 1))
     count = 0
     slot = -1
+    res_norm_prev = np.inf
     status = STATUS_NOT_CONVERGED
     change = np.inf
     iterations = 0
@@ -355,14 +362,23 @@ def solve_column(faces, one_minus_phi, f, B, u_prev, rho_f, nu, tau, kappa, R_c,
         newton_target(faces, one_minus_phi, f, B, u_prev, rho_f, nu, kappa, R_c, tau, u, l_out, lower, diag,
                       upper, rhs, u_new)
         # residual r = G(u) − u into rhs (scratch after the solve); differences into the ring
+        res_max = 0.0
+        map_max = 0.0
         for j in range(n):
             rhs[j] = u_new[j] - u[j + 1]
+            res_max = max(res_max, abs(rhs[j]))
+            map_max = max(map_max, abs(u_new[j]))
+        res_norm = res_max / map_max if map_max > 0.0 else 0.0
         if depth > 0 and it > 0:
-            slot = (slot + 1) % depth
-            for j in range(n):
-                d_res[slot, j] = rhs[j] - res_prev[j]
-                d_map[slot, j] = u_new[j] - map_prev[j]
-            count = min(count + 1, depth)
+            if res_norm > restart_ratio * res_norm_prev:
+                count = 0  # not contracting: restart from a plain step
+            else:
+                slot = (slot + 1) % depth
+                for j in range(n):
+                    d_res[slot, j] = rhs[j] - res_prev[j]
+                    d_map[slot, j] = u_new[j] - map_prev[j]
+                count = min(count + 1, depth)
+        res_norm_prev = res_norm
         if depth > 0:
             for j in range(n):
                 res_prev[j] = rhs[j]
@@ -511,6 +527,7 @@ class MixingLengthColumn:
             u = u0.copy()
             status = solve_column(self.faces, one_minus_phi, f_a, b_a, u_prev_a, self.rho_f, self.nu, self.tau,
                                   self.kappa, self.R_c, self.tolerance, self.max_iterations, relaxation,
+                                  ANDERSON_RESTART_RATIO,
                                   u, l_m, tau_f, lower, diag, upper, rhs, u_new, self._history, self._info)
             if status == STATUS_CONVERGED:
                 self.last_u = u.copy()

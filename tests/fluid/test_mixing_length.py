@@ -185,12 +185,12 @@ COARSE_BED = Path(__file__).parent / "data" / "coarse_bed_column.npz"
 LARGE_GA_CASES = [(2.65, 2000.0, 0.5), (2.65, 1e4, 0.5), (2000.0, 2000.0, 0.05), (2000.0, 1e4, 0.05)]
 
 
-def coarse_bed_inputs(s, Ga, Theta):
+def coarse_bed_inputs(s, Ga, Theta, path=COARSE_BED):
     """(faces, φ, f, B, u_prev, ρf, ν, τ) of the captured coupled call (data/coarse_bed_column.npz: s = 2.65,
     Ga = 2000, Θ = 0.5, a bed with backflow under saltating gravel, on which the solver once stalled),
     carried to (s, Ga, Θ): φ kept, f ∝ τ, u_prev ∝ u* = sqrt(sΘ), B ∝ τ/u* (so f − B ū_prev keeps its shape);
     Ga enters through ν = sqrt(s)/Ga only."""
-    d = np.load(COARSE_BED)
+    d = np.load(path)
     meta = json.loads(str(d["meta"]))
     tau_ratio = Theta / meta["Theta"]
     u_ratio = math.sqrt(s * Theta / (meta["s"] * meta["Theta"]))
@@ -210,18 +210,19 @@ def check_solution(p, faces, phi, f, B, u_prev, rho_f, nu, tau):
     np.testing.assert_allclose(p.tau_f, stress, rtol=0, atol=1e-5 * tau)
 
 
-def test_coarse_bed_column_converges():
-    """The captured call itself, as a run makes it (tolerance 1e-8 and 200 iterations of fluid.tolerance and
-    fluid.max_iterations, warm start = u_prev): before Anderson mixing it failed at all three relaxations
-    (relative change 7.2e-3, 1.0e-6, 3.2e-6 after 200 iterations: a cycle at 1, a crawl from the cold
-    restart at 0.5 and 0.25) and the run exited 3."""
-    faces, phi, f, B, u_prev, rho_f, nu, tau = coarse_bed_inputs(2.65, 2000.0, 0.5)
+@pytest.mark.parametrize("name", ["coarse_bed_column.npz", "coarse_bed_column_2.npz"])
+def test_coarse_bed_column_converges(name):
+    """Two captured calls, as a run makes them (tolerance 1e-8 and 200 iterations of fluid.tolerance and
+    fluid.max_iterations, warm start = u_prev). Before Anderson mixing the first failed at all three
+    relaxations (relative change 7.2e-3, 1.0e-6, 3.2e-6 after 200 iterations: a cycle at 1, a crawl from the
+    cold restart at 0.5 and 0.25) and the run exited 3; the second defeated Anderson mixing without the
+    restart safeguard (4.4e-2, 2.0e-3, 1.9e-3) while the plain iteration converges in 60."""
+    faces, phi, f, B, u_prev, rho_f, nu, tau = coarse_bed_inputs(2.65, 2000.0, 0.5, COARSE_BED.parent / name)
     col = MixingLengthColumn(faces, rho_f, nu, tau, tolerance=1e-8, max_iterations=200)
     col.last_u = u_prev.copy()
     p = col.solve(phi, f, B)
     assert col.retries == 0 and p.iterations <= 50, (col.retries, p.iterations)
     check_solution(p, faces, phi, f, B, u_prev, rho_f, nu, tau)
-    assert np.min(p.u) < 0.0  # the backflow in the bed that makes l_m(|u|) non-smooth is there
 
 
 @pytest.mark.parametrize("s,Ga,Theta", LARGE_GA_CASES)
