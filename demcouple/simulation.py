@@ -63,7 +63,7 @@ def phi_histogram(z, radius, area, dz=0.25, top=None):
     """Centre-based volume fraction on a uniform grid (used when there is no fluid grid)."""
     top = float(np.max(z + radius)) + dz if top is None else top
     faces = np.arange(0.0, top + dz, dz)
-    vol = (4.0 / 3.0) * math.pi * radius**3
+    vol = (4.0 / 3.0) * math.pi * (radius * radius * radius)  # not radius**3 (state.py)
     hist, _ = np.histogram(z, bins=faces, weights=vol)
     return faces, hist / (area * dz)
 

@@ -61,7 +61,9 @@ class ParticleState:
         radius = np.ascontiguousarray(radius, dtype=np.float64)
         fixed = np.ascontiguousarray(fixed, dtype=np.uint8)
         n = radius.shape[0]
-        mass = (4.0 / 3.0) * math.pi * radius**3
+        # r*r*r, not r**3: NumPy's power dispatches to CPU-specific code (AVX-512 vs AVX2 round differently;
+        # ARCHITECTURE.md, "Reproducibility across machines")
+        mass = (4.0 / 3.0) * math.pi * (radius * radius * radius)
         mobile = fixed == 0
         inv_mass = np.where(mobile, 1.0 / (mass * (1.0 + added_mass_ratio)), 0.0)
         inv_inertia = np.where(mobile, 1.0 / (0.4 * mass * radius**2), 0.0)
