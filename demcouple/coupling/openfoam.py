@@ -58,6 +58,11 @@ FACE_DIRECTION = "faceDir"   # surfaceScalarField +1: face viscosity from the ow
 PICARD_STALL_BELOW = 1e-5  # [u*] a Picard change above this is never taken for a stall at a run's accuracy
 U_RELAXATION = {"duran": 0.9999, "smagorinsky": 0.999}
 DEFAULT_CLOSURE_FILTER = 0  # x-z channel: closure filter width in columns (0 or >= nx: the x-mean; 1: per column)
+# The column (nx = 1): p relaxation 0 keeps p = 0, so the z momentum equation has no source and Uz decays; with
+# p relaxation 1 the round-off seed of Uz (the cyclic x faces) grows 1.7x per SIMPLE iteration and ends a run in
+# SIGFPE after ~200 iterations. Ux is untouched (dp/dx = 0 in a one-cell-wide periodic column). Bound checked below.
+P_RELAXATION_1D = 0
+UZ_BOUND_1D = 1e-6           # [u*] the column's |Uz| above this is an error (measured: <= 1e-29 with P_RELAXATION_1D)
 U_RELAXATION_2D = 0.7        # x-z channel: advection and a real Uz (0.9 diverges with 0.44 d cells in a real bed, 0.9999 over a bump)
 
 # The one table of the case entries demcouple edits (file, key path, why). Everything else is the template's.
@@ -74,6 +79,7 @@ EDITED_ENTRIES = (
     ("constant/turbulenceProperties", "simulationType", "RAS (frozen duran closure) or LES (smagorinsky)"),
     ("system/fvSchemes", "laplacianSchemes/default", "owner-cell face viscosity (duran) or linear (LES)"),
     ("system/fvSolution", "relaxationFactors/equations/U", "SIMPLEC U relaxation of the closure"),
+    ("system/fvSolution", "relaxationFactors/fields/p", "0 in the column (p stays 0: nothing for Uz to follow), 1 in 2D"),
 )
 
 
@@ -279,7 +285,8 @@ class OpenFOAMFluid:
         self._edit("system/fvSchemes", {"laplacianSchemes/default":
                                         "Gauss upwind faceDir corrected" if duran else "Gauss linear corrected"})
         self._edit("system/fvSolution", {"relaxationFactors/equations/U":
-                                         U_RELAXATION[self.closure] if self.nx == 1 else U_RELAXATION_2D})
+                                         U_RELAXATION[self.closure] if self.nx == 1 else U_RELAXATION_2D,
+                                         "relaxationFactors/fields/p": P_RELAXATION_1D if self.nx == 1 else 1})
         self._edit("system/controlDict", {"writeInterval": self.max_iterations,
                                           "functions/converged/conditions/c1/value": self.residual})
         self._run("blockMesh")
@@ -477,9 +484,17 @@ class OpenFOAMFluid:
             if t_new <= t_latest:
                 raise OpenFOAMSolverError("simpleFoam wrote no new time directory", _tail(log), log)
             try:
-                u_of = xf.read_internal_field(new_dir / xf.FIELD_VELOCITY, n)[:, 0]
+                U_of = xf.read_internal_field(new_dir / xf.FIELD_VELOCITY, n)
             except ValueError as exc:
                 raise OpenFOAMSolverError(f"simpleFoam diverged: {exc}", _tail(log), log) from None
+            uz = float(np.abs(U_of[:, 2]).max()) / self.u_star
+            if not uz <= UZ_BOUND_1D:
+                raise OpenFOAMSolverError(
+                    f"simpleFoam: the column's vertical velocity grew to {uz:.2e} u* (bound {UZ_BOUND_1D:g}) in "
+                    f"{self.case_dir}; the case's p relaxation must be {P_RELAXATION_1D} (system/fvSolution, "
+                    f"relaxationFactors/fields/p): delete the CFD folder to rebuild it from case_template",
+                    _tail(log), log)
+            u_of = U_of[:, 0]
             self.timings["read"] += time.perf_counter() - t0
             iterations += int(round(t_new - t_latest))
             if not self.keep_time_dirs:

@@ -276,3 +276,34 @@ def test_column_resume_from_its_state_is_bit_identical(faces, tmp_path):
     again.load_state_dict(state)
     for i in (1, 2):
         np.testing.assert_array_equal(call(again, 0.5).u, ref_u[i], err_msg=f"call {i + 1} after the resume")
+
+
+def test_long_column_runs_keep_uz_at_round_off(tmp_path):
+    """Two calls of 400 SIMPLE iterations each (residual stop off) on a weakly porous bed (B × 0.01, f = 0): the
+    column's Uz and p have no physics (continuity: w = 0; dp/dx = 0 in the periodic column). With p relaxation
+    1 their round-off seed (the cyclic x faces) grew ~1.7× per iteration, from 1e-30 at iteration ~75 of the
+    second run to a SIGFPE at ~200 (before the fix this test failed with OpenFOAMSolverError). With p
+    relaxation 0 p stays 0, Uz decays (measured ≤ 3e-44 after 400 and 3000 iterations) and Ux is the
+    built-in's solution of the same equations."""
+    from demcouple.coupling import exchange_format as xf
+    from demcouple.coupling.backends import BuiltinFluid
+    from demcouple.coupling.openfoam import OpenFOAMFluid, resample_faces
+    from demcouple.fluid.grid import make_grid
+
+    faces = resample_faces(make_grid(50.0, dz_fine=0.05, z_fine_top=5.0, stretch=1.1), 100)
+    n = faces.size - 1
+    z = 0.5 * (faces[1:] + faces[:-1])
+    phi = 0.6 * 0.5 * (1.0 - np.tanh((z - 5.0) / 0.5))
+    B = 0.01 * 10.0 * 18.0 * NU * RHO_F * phi / (1.0 - phi) ** 3.1
+    of = OpenFOAMFluid.from_parameters(RHO_F, NU, TAU, faces, tmp_path, max_iterations=400, residual=1e-30,
+                                       timeout_s=600.0)
+    bi = BuiltinFluid.from_parameters(RHO_F, NU, TAU, faces, tolerance=1e-12)
+    for _ in range(2):
+        prof = of.solve(phi, np.zeros(n), B)
+        ref = bi.solve(phi, np.zeros(n), B)
+        assert prof.iterations == 400
+    _, tdir = of._latest()
+    U = xf.read_internal_field(tdir / xf.FIELD_VELOCITY, n)
+    assert np.abs(U[:, 2]).max() < 1e-20 * U_STAR
+    assert np.abs(xf.read_internal_field(tdir / "p", n)).max() < 1e-20 * U_STAR ** 2
+    assert np.abs(prof.u - ref.u).max() < 1e-9 * U_STAR
