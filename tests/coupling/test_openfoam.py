@@ -307,3 +307,21 @@ def test_long_column_runs_keep_uz_at_round_off(tmp_path):
     assert np.abs(U[:, 2]).max() < 1e-20 * U_STAR
     assert np.abs(xf.read_internal_field(tdir / "p", n)).max() < 1e-20 * U_STAR ** 2
     assert np.abs(prof.u - ref.u).max() < 1e-9 * U_STAR
+
+
+def test_growing_column_uz_is_a_clear_error(tmp_path):
+    """The bound on the column's Uz: a case edited back to p relaxation 1 grows Uz to ~2e-3 in two 60-iteration
+    calls (measured) and is refused with a message naming the setting, not carried into Ux silently."""
+    from demcouple.coupling.openfoam import OpenFOAMFluid, OpenFOAMSolverError, resample_faces
+    from demcouple.fluid.grid import make_grid
+
+    faces = resample_faces(make_grid(50.0, dz_fine=0.05, z_fine_top=5.0, stretch=1.1), 100)
+    n = faces.size - 1
+    z = 0.5 * (faces[1:] + faces[:-1])
+    phi = 0.6 * 0.5 * (1.0 - np.tanh((z - 5.0) / 0.5))
+    B = 0.01 * 10.0 * 18.0 * NU * RHO_F * phi / (1.0 - phi) ** 3.1
+    of = OpenFOAMFluid.from_parameters(RHO_F, NU, TAU, faces, tmp_path, max_iterations=60, residual=1e-30)
+    of._edit("system/fvSolution", {"relaxationFactors/fields/p": 1})
+    with pytest.raises(OpenFOAMSolverError, match=r"vertical velocity grew .* relaxationFactors/fields/p"):
+        for _ in range(3):
+            of.solve(phi, np.zeros(n), B)
