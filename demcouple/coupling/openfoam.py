@@ -79,7 +79,7 @@ EDITED_ENTRIES = (
     ("constant/turbulenceProperties", "simulationType", "RAS (frozen duran closure) or LES (smagorinsky)"),
     ("system/fvSchemes", "laplacianSchemes/default", "owner-cell face viscosity (duran) or linear (LES)"),
     ("system/fvSolution", "relaxationFactors/equations/U", "SIMPLEC U relaxation of the closure"),
-    ("system/fvSolution", "relaxationFactors/fields/p", "0 in the column (p stays 0: nothing for Uz to follow), 1 in 2D"),
+    ("system/fvSolution", "relaxationFactors/fields/p", "0 in the column (p stays 0, Uz has no source), 1 in 2D"),
 )
 
 
