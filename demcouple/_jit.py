@@ -17,6 +17,10 @@ _THREADS = int(os.environ.get("DEMCOUPLE_THREADS", "1") or "1")
 PARALLEL = _THREADS > 1
 
 jit = numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
+# per-grain bodies that take arrays, inlined into the calling loop at Numba level: a real call passes each
+# array struct and counts its references per call (measured: the sphere-slice deposit 1.34x faster inlined,
+# with its cell volumes computed once per call; benchmarks/coupling_kernels.py)
+jit_inline = numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
 # the on-disk cache index does not record the parallel flag, so parallel builds are not cached
 jit_parallel = numba.njit(cache=not PARALLEL, fastmath=False, error_model="numpy", nogil=True, parallel=PARALLEL)
 

@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import math
 
-from demcouple._jit import jit
+import numpy as np
+
+from demcouple._jit import jit, jit_inline
 
 
 @jit
@@ -45,7 +47,7 @@ def sphere_slab_volume(z_center, radius, z_lo, z_hi):
     return math.pi * (radius * radius * (b - a) - (b * b * b - a * a * a) / 3.0)
 
 
-@jit
+@jit_inline
 def find_cell(faces, z):
     """Index k of the cell faces[k] <= z < faces[k+1]; clamped to [0, n_cells − 1].
 
@@ -72,12 +74,12 @@ def find_cell(faces, z):
     return lo
 
 
-@jit
-def deposit_sphere(zc, r, fx, fb, faces, inv_area, phi_out, f_out, b_out):
+@jit_inline
+def deposit_sphere(zc, r, fx, fb, faces, inv_volume, phi_out, f_out, b_out):
     """Add one sphere's slice shares to the column phi_out, f_out, b_out (n_cells,) (module docstring).
 
     zc, r [d]: centre height and radius; fx, fb: the grain's force and drag coefficient per unit sphere
-    volume; inv_area [1/d²]: 1/(horizontal area of the column). The part below faces[0] goes to cell 0, the
+    volume; inv_volume (n_cells,) [1/d³]: 1/(cell volume), from ``inverse_cell_volumes``. The part below faces[0] goes to cell 0, the
     part above faces[-1] to the last cell. Cost O(log n_cells + cells spanned).
     """
     n_cells = faces.shape[0] - 1
@@ -91,13 +93,23 @@ def deposit_sphere(zc, r, fx, fb, faces, inv_area, phi_out, f_out, b_out):
         w_hi = sphere_cap_primitive(x_hi, r)
         v = w_hi - w_lo
         w_lo = w_hi
-        inv = inv_area / (faces[k + 1] - faces[k])
+        inv = inv_volume[k]
         phi_out[k] += v * inv
         f_out[k] += fx * v * inv
         b_out[k] += fb * v * inv
         if x_hi >= r:
             break
         k += 1
+
+
+@jit
+def inverse_cell_volumes(faces, inv_area):
+    """1/(A Δz_k) = inv_area/(faces[k+1] − faces[k]) per cell (n_cells,), once per deposit call instead of
+    once per slice (the same bits)."""
+    out = np.empty(faces.shape[0] - 1)
+    for k in range(out.shape[0]):
+        out[k] = inv_area / (faces[k + 1] - faces[k])
+    return out
 
 
 @jit
@@ -110,11 +122,11 @@ def deposit_to_cells(z, radius, weight_x, weight_b, faces, area, phi_out, f_out,
     B [ρp sqrt(g~/d)]. Parts below faces[0] go to cell 0, parts above faces[-1] to the last cell.
     Cost O(log n_cells + cells spanned) per grain. Returns 0.
     """
-    inv_area = 1.0 / area
+    inv_volume = inverse_cell_volumes(faces, 1.0 / area)
     for i in range(z.shape[0]):
         r = radius[i]
         v_sphere = (4.0 / 3.0) * math.pi * r * r * r
-        deposit_sphere(z[i], r, weight_x[i] / v_sphere, weight_b[i] / v_sphere, faces, inv_area,
+        deposit_sphere(z[i], r, weight_x[i] / v_sphere, weight_b[i] / v_sphere, faces, inv_volume,
                        phi_out, f_out, b_out)
     return 0
 
@@ -136,12 +148,12 @@ def deposit_to_columns(x, z, radius, weight_x, weight_b, faces, length, area, ph
     ``deposit_to_cells``. Returns 0.
     """
     n_columns = phi_out.shape[0]
-    inv_area = n_columns / area
+    inv_volume = inverse_cell_volumes(faces, n_columns / area)
     for i in range(z.shape[0]):
         c = column_index(x[i], length, n_columns)
         r = radius[i]
         v_sphere = (4.0 / 3.0) * math.pi * r * r * r
-        deposit_sphere(z[i], r, weight_x[i] / v_sphere, weight_b[i] / v_sphere, faces, inv_area,
+        deposit_sphere(z[i], r, weight_x[i] / v_sphere, weight_b[i] / v_sphere, faces, inv_volume,
                        phi_out[c], f_out[c], b_out[c])
     return 0
 
