@@ -251,7 +251,8 @@ def gather_pair_forces(radius, row_start, col_start, col_pair, pair_force, pair_
 
 
 def baseline_build(nl, state):
-    """NeighborList.build of issue 2 on the arrays of ``nl`` (a demcouple NeighborList), in place."""
+    """NeighborList.build of issue 2 with the cell geometry and old list of ``nl``; returns the new
+    (row_start, pair_j, spring, col_start, col_pair)."""
     n = state.n
     pos = state.position
     compute_cell_keys(pos, nl.cell_size, nl.nx, nl.ny, nl.length, nl.width, nl.keys)
@@ -271,3 +272,52 @@ def baseline_build(nl, state):
     col_pair = np.zeros(pair_j.shape[0], dtype=np.int64)
     build_transpose(n, row_start, pair_j, col_start, col_pair)
     return row_start, pair_j, spring, col_start, col_pair
+
+
+class BaselineStepper:
+    """Advances a dem_throughput ``Agitated`` bed with the issue-2 neighbour build and contact passes (the
+    integrator, wall and drag kernels are today's, which that commit shared)."""
+
+    def __init__(self, agitated):
+        from demcouple.dem import integrators, walls
+        self.ag, self.integrators, self.walls = agitated, integrators, walls
+        self.rebuild()
+
+    def rebuild(self):
+        sy = self.ag.system
+        nl = sy.neighbors
+        self.row_start, self.pair_j, self.spring, self.col_start, self.col_pair = baseline_build(self, sy.state)
+        self.pair_force = np.zeros((self.pair_j.shape[0], 3))
+        self.pair_lever = np.zeros((self.pair_j.shape[0], 3))
+        self.pair_overlap = np.zeros(self.pair_j.shape[0])
+        nl.reference[:] = sy.state.position
+        nl.n_builds += 1
+
+    # NeighborList attributes read by baseline_build
+    def __getattr__(self, name):
+        return getattr(self.ag.system.neighbors, name)
+
+    def step(self, n):
+        ag = self.ag
+        sy = ag.system
+        s, c = sy.state, sy.contacts
+        box = s.box
+        for _ in range(n):
+            self.integrators.kick_drift(s.position, s.velocity, s.omega, s.force, s.torque, s.mass, s.inv_mass,
+                                        s.inv_inertia, s.fixed, sy.gravity, sy.dt, box.length, box.width,
+                                        box.height, s.radius, sy.velocity_predicted, sy.omega_predicted)
+            if sy.neighbors.needs_rebuild(s):
+                self.rebuild()
+            compute_pair_forces(s.position, sy.velocity_predicted, sy.omega_predicted, s.radius, s.inv_mass,
+                                self.row_start, self.pair_j, self.spring, box.length, box.width, sy.dt,
+                                c.stiffness, c.tangential_stiffness, c.zeta, c.friction, self.pair_force,
+                                self.pair_lever, self.pair_overlap)
+            gather_pair_forces(s.radius, self.row_start, self.col_start, self.col_pair, self.pair_force,
+                               self.pair_lever, s.force, s.torque)
+            self.walls.add_bottom_wall_forces(s.position, sy.velocity_predicted, sy.omega_predicted, s.radius,
+                                              s.inv_mass, s.fixed, sy.wall_spring, sy.dt, c.stiffness,
+                                              c.tangential_stiffness, c.zeta, c.friction, s.force, s.torque,
+                                              sy.wall_overlap)
+            ag.drag(s)
+            self.integrators.kick(s.velocity, s.omega, s.force, s.torque, s.mass, s.inv_mass, s.inv_inertia,
+                                  s.fixed, sy.gravity, sy.dt)

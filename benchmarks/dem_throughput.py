@@ -42,6 +42,7 @@ def parse():
     p.add_argument("--liggghts-dir", type=Path, default=LIGGGHTS_DIR,
                    help="folder of bench_q2d.data.gz and run.sh (default ../shared/bench/liggghts_q2d from the repo root)")
     p.add_argument("--skip-scaling", action="store_true")
+    p.add_argument("--skip-compile", action="store_true", help="skip part (e), the cold/warm compile of a run")
     return p.parse_args()
 
 
@@ -146,7 +147,9 @@ class Agitated:
 
     def __init__(self, pos, radius, fixed, box, k_n=K_N, dt=None, tau=5.0, rate=1.5, z0=None, seed=2,
                  velocity=None, skin=SKIN):
-        state = ParticleState.from_arrays(pos, radius, fixed, box, velocity=velocity)
+        # a copy: ParticleState keeps a float64 array as given, and the cached bed is reused by later cases
+        state = ParticleState.from_arrays(np.array(pos, dtype=np.float64), radius, fixed, box,
+                                          velocity=None if velocity is None else np.array(velocity))
         if velocity is None:  # random initial agitation of the upper grains
             rng = np.random.default_rng(seed)
             top = np.percentile(pos[fixed == 0, 2], 90)
@@ -160,12 +163,15 @@ class Agitated:
         self.tau, self.rate = tau, rate
         self.z0 = np.percentile(pos[fixed == 0, 2], 90) - 1.0 if z0 is None else z0
 
+    def drag(self, s):
+        shear_drag(s.position, s.velocity, s.mass, s.fixed, self.tau, self.rate, self.z0, s.force)
+
     def step(self, n):
         sy = self.system
         s = sy.state
         for _ in range(n):
             sy.step_positions()
-            shear_drag(s.position, s.velocity, s.mass, s.fixed, self.tau, self.rate, self.z0, s.force)
+            self.drag(s)
             sy.step_velocities()
 
     def timed(self, n_warm, n_steps):
@@ -269,6 +275,95 @@ def run_liggghts(steps, bench_dir=LIGGGHTS_DIR):
     return None
 
 
+# ------------------------------------------------------------------ baseline, memory, compile
+def compare_with_issue2(bed, rounds, steps):
+    """Today's kernels against the issue-2 kernels (dem_issue2_kernels.py) on two copies of the same bed,
+    interleaved in blocks of ``steps`` (so machine load hits both alike); CPU time of this process, and the
+    trajectories compared bit for bit."""
+    from dem_issue2_kernels import BaselineStepper
+    new, old = Agitated(*bed), Agitated(*bed)
+    base = BaselineStepper(old)
+    clock = time.process_time
+    t_new = t_old = 0.0
+    new.step(steps)
+    base.step(steps)
+    for _ in range(rounds):
+        t0 = clock()
+        base.step(steps)
+        t1 = clock()
+        new.step(steps)
+        t2 = clock()
+        t_old += t1 - t0
+        t_new += t2 - t1
+    a, b = new.system.state, old.system.state
+    same = all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("position", "velocity", "omega", "force"))
+    n = rounds * steps * a.n_mobile
+    print(f"  same bed, issue-2 kernels (baseline, CPU time): {n / t_old:.3e} p-steps/s; today: {n / t_new:.3e}; "
+          f"speed-up {t_old / t_new:.2f}x; trajectories bit-identical: {same}")
+
+
+# per-grain arrays of a Simulation besides the DEM (simulation.py): fluid_force, velocity_before (N, 3);
+# beta, u_at_grain, added_mass (N,)
+SIMULATION_BYTES_PER_GRAIN = 2 * 3 * 8 + 3 * 8
+# one snapshot frame of run.h5 (io/hdf5.py): position, velocity, omega, contact_force, fluid_force (N, 3)
+# float64 per grain; per contact pair_i, pair_j (int32), force, branch (3 float64)
+FRAME_BYTES_PER_GRAIN = 5 * 3 * 8
+FRAME_BYTES_PER_CONTACT = 2 * 4 + 2 * 3 * 8
+
+
+def _array_bytes(obj) -> int:
+    return sum(v.nbytes for v in vars(obj).values() if isinstance(v, np.ndarray))
+
+
+def _bytes_per_grain_line(name, b, n):
+    print(f"  {name:72s} {b / n:7.0f} B/grain")
+
+
+def memory_table(ag):
+    sy = ag.system
+    n = sy.state.n
+    state = _array_bytes(sy.state)
+    dem = _array_bytes(sy)
+    nl = _array_bytes(sy.neighbors)
+    contacts = sy.n_contacts()
+    frame = FRAME_BYTES_PER_GRAIN * n + FRAME_BYTES_PER_CONTACT * contacts
+    rows = [("particle state (state.py)", state), ("DEM system (predicted v, omega; wall springs)", dem),
+            (f"neighbour list ({sy.neighbors.n_pairs / n:.2f} pairs/grain, CSR, springs, per-pair slots)", nl),
+            ("coupling arrays (simulation.py)", SIMULATION_BYTES_PER_GRAIN * n),
+            (f"one output frame (run.h5 snapshot, {contacts / n:.2f} contacts/grain)", frame)]
+    rows.append(("neighbour build temporaries (freed after each build)", sy.neighbors.build_scratch_bytes))
+    total = sum(b for _, b in rows)
+    for name, b in rows:
+        _bytes_per_grain_line(name, b, n)
+    print(f"  {'total':72s} {total / n:7.0f} B/grain -> 10^6 grains: {total / n * 1e6 / 2**30:.2f} GiB (limit 24 GB)")
+
+
+def compile_times():
+    """Wall of `demcouple run` on a tiny scene (bed settled beforehand) with a fresh NUMBA_CACHE_DIR (cold: every
+    kernel compiled, as on a fresh clone) and again with the cache it filled (warm), in subprocesses. The
+    printed times are whole runs (import, scene, 2 time units of a 20 d bed, outputs)."""
+    import tempfile
+    root = HERE.parent
+    exe = root / ".venv" / "bin" / "demcouple"
+    cmd = [str(exe) if exe.exists() else "demcouple", "run", str(root / "examples" / "fluvial.toml"),
+           "--set", "run.duration=2", "--set", "domain.length=20"]
+    with tempfile.TemporaryDirectory() as tmp:
+        fresh = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "numba_cache"))
+        walls = {}
+        # first settle the bed (user's cache), so that cold and warm differ only by the compile
+        for label, env in (("settle", dict(os.environ)), ("cold", fresh), ("warm", fresh)):
+            t0 = time.perf_counter()
+            done = subprocess.run(cmd + ["--out", str(Path(tmp) / label), "--set", f"run.bed_cache={tmp}/beds"],
+                                  env=env, capture_output=True, text=True)
+            walls[label] = time.perf_counter() - t0
+            if done.returncode != 0:
+                print(f"  {label} run failed: {done.stderr.strip().splitlines()[-1:]}")
+                return
+        print(f"  empty cache (a fresh clone's first run): {walls['cold']:.1f} s wall; filled cache: "
+              f"{walls['warm']:.1f} s; compile = difference = {walls['cold'] - walls['warm']:.1f} s")
+        print(f"compile_seconds_cold: {walls['cold']:.1f}  compile_seconds_warm: {walls['warm']:.1f}")
+
+
 # ------------------------------------------------------------------ main
 def row(name, r):
     print(f"{name:34s} {r['N']:8d} {r['steps']:6d} {r['steps_per_s']:9.1f} {r['pps']:11.3e} {r['pps_core']:11.3e} "
@@ -306,6 +401,7 @@ def main():
     ag = Agitated(*bed_q2d)
     r_q2d = ag.timed(n_warm, n_steps)
     row(f"quasi-2D {l_q2d:g} d", r_q2d)
+    compare_with_issue2(bed_q2d, 10 if quick else 20, 50)
     r_3d = Agitated(*bed_3d).timed(n_warm, n_steps // 2)
     row(f"3D {l_3d:g} x {w_3d:g} d", r_3d)
     profile(ag, 200 if not quick else 50)
@@ -347,6 +443,14 @@ def main():
               f"{r_l['pps_core'] / lig:.2f}")
     else:
         print("  LIGGGHTS not run (not on PATH or --no-liggghts)")
+
+    print("\n(d) memory per grain (arrays held during a run; quasi-2D bed)")
+    memory_table(ag)
+    if not args.skip_compile:
+        print("\n(e) Numba compile: a 2-time-unit fluvial run (20 d), empty then filled cache")
+        compile_times()
+    print(f"liggghts_same_bed_ratio: {r_l['pps_core'] / lig:.3g}" if lig is not None else
+          "liggghts_same_bed_ratio: n/a (LIGGGHTS not run)")
     print(f"particle_steps_per_s_per_core: {r_q2d['pps_core']:.4g}")
 
 

@@ -46,7 +46,7 @@ def compute_cell_keys(position, cell_size, nx, ny, length, width, keys):
         keys[i] = (iz * ny + iy) * nx + ix
 
 
-MAX_RANGES = 18  # (dz, dy) rows of the stencil (9 in 3D) x at most 2 key ranges each (x wraps)
+MAX_RANGES = 18  # (dz, dy) rows of the stencil (9 in 3D, 3 in quasi-2D) x at most 2 key ranges each (x wraps)
 
 
 @jit
@@ -56,7 +56,8 @@ def cell_neighbor_ranges(sorted_keys, nx, ny):
 
     The three x-neighbours (jx - 1, jx, jx + 1) of a stencil row have consecutive keys unless the row wraps
     around x, so each row is one range [lo, hi) (two where it wraps): 2 binary searches per row, 6 per cell
-    in quasi-2D. Returns (cell_of_sorted (n,), ranges (n_cells_occupied, MAX_RANGES, 2), n_ranges (n_occ,)).
+    in quasi-2D. Returns (cell_of_sorted (n,), ranges (n_cells_occupied, MAX_RANGES or a third of it when
+    ny = 1, 2), n_ranges (n_occ,)).
     """
     n = sorted_keys.shape[0]
     cell_of_sorted = np.empty(n, dtype=np.int64)
@@ -65,7 +66,7 @@ def cell_neighbor_ranges(sorted_keys, nx, ny):
         if s == 0 or sorted_keys[s] != sorted_keys[s - 1]:
             n_occ += 1
         cell_of_sorted[s] = n_occ - 1
-    ranges = np.empty((n_occ, MAX_RANGES, 2), dtype=np.int64)
+    ranges = np.empty((n_occ, MAX_RANGES if ny > 1 else MAX_RANGES // 3, 2), dtype=np.int64)
     n_ranges = np.zeros(n_occ, dtype=np.int64)
     dy_lo = -1 if ny > 1 else 0
     dy_hi = 1 if ny > 1 else 0
@@ -277,6 +278,9 @@ class NeighborList:
         pair_j = np.zeros(int(row_start[-1]), dtype=np.int64)
         fill_pairs(order, sorted_position, sorted_radius, sorted_fixed, cell_of_sorted, ranges, n_ranges,
                    self.length, self.width, self.skin, row_start, pair_j)
+        # temporaries of this build (benchmarks/dem_throughput.py reports them per grain)
+        self.build_scratch_bytes = sum(a.nbytes for a in (order, sorted_keys, cell_of_sorted, ranges, n_ranges,
+                                                          sorted_position, sorted_radius, sorted_fixed, row_count))
         spring = np.zeros((pair_j.shape[0], 3))
         transfer_history(self.row_start, self.pair_j, self.spring, row_start, pair_j, spring)
         self.row_start, self.pair_j, self.spring = row_start, pair_j, spring
