@@ -60,7 +60,8 @@ def short_run(tmp_path_factory, bed_cache):
 def test_summary_is_strict_json_with_reasons_for_nulls(short_run):
     text = (short_run / "summary.json").read_text()
     summary = json.loads(text, parse_constant=_refuse)  # as jq or JavaScript: NaN/Infinity are errors
-    nulls = {k for k, v in summary.items() if v is None}
+    # every null number has a reason; a "*_reason" text (stop_reason, clean_reason) is null when there is none
+    nulls = {k for k, v in summary.items() if v is None and not k.endswith("_reason")}
     assert "z_r" in nulls  # 5 time units give too few on-the-fly rows for z_r
     reasons = summary["null_reasons"]
     assert set(reasons) == nulls, (reasons, nulls)
