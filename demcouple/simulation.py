@@ -454,6 +454,9 @@ class Simulation:
                "units": {"Q_star": "Q/(rho_p d sqrt(s g~ d))", "M_star": "M/(rho_p d)", "vx_star": "v/sqrt(s g~ d)",
                          "t": "sqrt(d/g~)"}}
         reasons: dict[str, str] = {}  # why a number is not determined (summary.json: null + null_reasons)
+        if self.steady_check_passed is None:
+            reasons["steady_final_check"] = ("fewer than 64 time-series samples: the steady-state detector has "
+                                             "not looked at this run (run longer)")
         if not steady:
             reasons["t_steady"] = (f"not steady by t = {self.time:.4g}: the averages are over t >= steady_from "
                                    "(the last half of the run)")
