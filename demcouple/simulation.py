@@ -121,6 +121,7 @@ class Simulation:
         self.steady = None
         self.t_steady: float | None = None
         self.steady_check_passed: bool | None = None  # the latest detector check itself (before the hold rule)
+        self.steady_checked_samples = 0  # record length at that check
         self.writer: RunFileWriter | None = None
         self.vtk = None
         self.timeseries_schedule = TimeInterval(scene.run.timeseries_interval)
@@ -278,14 +279,16 @@ class Simulation:
         self.writer.append_snapshot(self.time, vectors, pi, pj, nl.pair_force[touching], branch)
 
     def update_steady_state(self) -> None:
-        """Run the steady-state detector on the record so far; once steady, stay steady
-        (``statistics.hold_steady_state``: later checks may move t_s, a failed one is logged, not reported)."""
+        """Run the steady-state detector on the record so far; steady from the second passing check in a row,
+        then steady for good (``statistics.hold_steady_state``: later checks may move t_s, a failed one is
+        logged, not reported)."""
         t = np.asarray(self.series["t"])
-        if t.size < 64:
+        if t.size < 64 or t.size == self.steady_checked_samples:  # nothing new since the last check
             return
+        self.steady_checked_samples = t.size
         current = detect_steady_state(t, [np.asarray(self.series["Q"]), np.asarray(self.series["M"])])
         before = self.t_steady
-        self.steady = hold_steady_state(before, current, t)
+        self.steady = hold_steady_state(before, current, t, bool(self.steady_check_passed))
         self.t_steady = self.steady.t_steady if self.steady.steady else None
         if before is None and self.t_steady is not None:
             log.info("t = %.1f: steady state reached (from t_s = %.1f)", self.time, self.t_steady)

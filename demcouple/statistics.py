@@ -255,23 +255,29 @@ def detect_steady_state(t, series_list, *, step_fraction: float = 0.05, max_star
     return SteadyState(False, None, None)
 
 
-def hold_steady_state(previous_t_steady: float | None, current: SteadyState, t) -> SteadyState:
+def hold_steady_state(previous_t_steady: float | None, current: SteadyState, t,
+                      previous_check_passed: bool | None = True) -> SteadyState:
     """The reported steady state after one more check of a growing record: it never goes back to "not yet".
 
     Rule (issue 10 item 24; docs/scene_reference.md, "Steady state").  ``current`` is ``detect_steady_state`` on
-    the whole record so far, ``previous_t_steady`` the start the run reported before (None: not yet steady).
+    the whole record so far, ``previous_t_steady`` the start the run reported before (None: not yet steady),
+    ``previous_check_passed`` whether the detector itself passed at the check before this one.
 
-    - not steady before: report ``current`` as it is;
+    - not steady before: steady only when this check and the one before it both pass (a short record can
+      pass one check inside the transient: its blocking cannot see correlations longer than an eighth of
+      it; two passes in a row, 5 time units apart in a run, are needed), then from this check's t_s;
     - steady before, and ``current`` passes: report ``current`` (t_s moves to where the evidence of the longer
       record puts it, earlier or later);
     - steady before, and ``current`` fails: keep reporting steady from ``previous_t_steady``.  A window that
-      once passed every test of ``detect_steady_state`` is not taken back by one failed later check (the
-      detector's candidate starts move with the record length, and a fluctuation of a short record can fail
-      the drift tests at one check and pass at the next); the caller logs the failed check.
+      passed the tests of ``detect_steady_state`` twice in a row is not taken back by a failed later check
+      (the detector's candidate starts move with the record length, and a fluctuation of a short record can
+      fail the drift tests at one check and pass at the next); the caller logs the failed check.
 
     ``t``: (n,) sample times of the record (for the index of ``previous_t_steady``).
     """
-    if previous_t_steady is None or current.steady:
+    if previous_t_steady is None:
+        return current if current.steady and previous_check_passed else SteadyState(False, None, None)
+    if current.steady:
         return current
     t = np.asarray(t, dtype=np.float64).ravel()
     index = int(np.searchsorted(t, previous_t_steady - 1e-9 * max(1.0, abs(previous_t_steady))))

@@ -188,13 +188,14 @@ def flipping_record(seed=6, n=4000, dt=0.05):
 
 
 def test_held_steady_state_does_not_flip():
-    """Issue 10 item 24: once reported steady, every later report is steady; t_s moves only on a check that
-    passes (to that check's t_s); a failed check keeps the previous t_s."""
+    """Issue 10 item 24: steady from the second passing check in a row; once reported steady, every later
+    report is steady; t_s moves only on a check that passes (to that check's t_s); a failed check keeps the
+    previous t_s."""
     t, q, m = flipping_record()
     raw, held, t_s = [], [], None
     for k in range(100, t.size + 1, 100):
         current = detect_steady_state(t[:k], [q[:k], m[:k]])
-        state = hold_steady_state(t_s, current, t[:k])
+        state = hold_steady_state(t_s, current, t[:k], bool(raw) and raw[-1])
         if t_s is not None:
             assert state.steady
             assert state.t_steady == (current.t_steady if current.steady else t_s)
@@ -207,7 +208,11 @@ def test_held_steady_state_does_not_flip():
     assert flips >= 2  # the record does make the bare detector flip
     first = held.index(True)
     assert all(held[first:]) and not any(held[:first])
+    assert raw[first] and raw[first - 1]  # two passes in a row
+    assert not any(a and b for a, b in zip(raw[:first - 1], raw[1:first]))  # and the first such pair
     assert hold_steady_state(None, SteadyState(False, None, None), t) == SteadyState(False, None, None)
+    once = SteadyState(True, 5.0, 100)
+    assert hold_steady_state(None, once, t, previous_check_passed=False) == SteadyState(False, None, None)
 
 
 def test_relative_error_reached():
