@@ -473,8 +473,8 @@ class Simulation:
             out[key + "_err_converged"] = bool(ba.converged)
             out[key + "_n_effective"] = float(n / ba.correlation_time) if n >= 2 else float("nan")
             if n >= 2 and not ba.converged and key in ("Q_star", "M_star"):
-                log.warning("%s: the window t >= %.4g holds ~%.0f independent samples, too few for a converged "
-                            "error estimate; %s_err = %.2g is likely low (run longer)", name, t_from,
+                log.warning("%s: the blocked error over t >= %.4g found no plateau (window too short to tell, "
+                            "~%.0f independent samples): %s_err = %.2g is likely low (run longer)", name, t_from,
                             out[key + "_n_effective"], key, out[key + "_err"])
             if n == 1:
                 reasons[key + "_err"] = f"one sample of {name} at t >= {t_from:.4g}: no error estimate (run longer)"
