@@ -18,6 +18,9 @@ DRAG_C_INF = 0.5  # [-] spheres (about 1 for natural grains)
 DRAG_RE_C = 24.0  # [-]
 ADDED_MASS_COEFFICIENT = 0.5  # [-] C_a of a sphere: added mass = C_a rho_f V
 ADDED_MASS_AUTO_MAX_S = 100.0  # [-] "auto" switches added mass on for s below this (its effect ~ 1/(2s))
+# The added-mass reaction -m_a dv/dt enters the fluid's source (Eq. S1) as a running mean over this time:
+# one collision's momentum change within one coupling interval is an O(Theta) jump of tau_f (ARCHITECTURE.md).
+ADDED_MASS_SOURCE_TIME = 2.0  # [sqrt(d/g~)]
 
 # --- Contacts (model_notes, "Contacts") ---
 # k_n = 5000 m g/d with m = rho_p pi d^3/6 [T]; in units of rho_p g~ d^2 that is 5000 pi/6.

@@ -14,7 +14,8 @@ from demcouple.coupling.averaging import (deposit_to_cells, deposit_to_columns, 
 from demcouple.bed_surface import DECORRELATION_TIME, ROW_FIELDS, bed_surface_from_rows  # noqa: F401
 from demcouple.coupling.backends import FluidProfile, make_fluid_backend
 from demcouple.coupling.fluid_forces import apply_drag
-from demcouple.diagnostics import symmetric_power_sums
+from demcouple.constants import ADDED_MASS_SOURCE_TIME
+from demcouple.diagnostics import added_mass_force, symmetric_power_sums
 from demcouple.dem.system import ContactParameters, DEMSystem
 from demcouple.io.hdf5 import TIMESERIES, RunFileWriter
 from demcouple.io.summary import NULL_REASONS, write_summary_json
@@ -110,6 +111,14 @@ class Simulation:
             self.f_sum = np.zeros((self.n_columns, n_cells))
             self.b_sum = np.zeros((self.n_columns, n_cells))
             self.last_drag_force_density = np.zeros(n_cells)
+            # added-mass reaction in the fluid's source (paper Eq. S1: f_x = drag + added mass): the grains'
+            # x-velocity change summed over the coupling interval, deposited once per interval and smoothed
+            # over ADDED_MASS_SOURCE_TIME (per-step collision spikes cut Q* 2-15x, ARCHITECTURE.md)
+            self.feeds_added_mass = bool(np.any(self.added_mass > 0.0))
+            self.velocity_change_x = np.zeros(n)
+            self.added_mass_source = np.zeros((self.n_columns, n_cells))  # smoothed f_am [rho_p g~]
+            self.added_mass_source_time = ADDED_MASS_SOURCE_TIME
+            self.last_added_mass_force_density = np.zeros(n_cells)
         else:
             self.z_faces = None
         self.n_accumulated = 0
@@ -168,6 +177,33 @@ class Simulation:
                                self.z_faces, s.box.length, self.area, self.phi_sum, self.f_sum, self.b_sum)
         self.n_accumulated += 1
 
+    def _update_added_mass_source(self, n_steps: int) -> None:
+        """Smoothed added-mass reaction f_am (n_columns, n_cells) [rho_p g~] of the fluid's source.
+
+        Per grain the interval mean of the added-mass force, -m_a (v_x(end) - v_x(start))/(n_steps dt), is
+        deposited once by sphere-slice shares like the drag (averaging.py), and f_am relaxes toward it with the
+        weight min(1, n_steps dt / added_mass_source_time) (0 = no smoothing). In steady transport its time
+        mean is -eps dP^kin_zx/dz (eps = C_a/s), which removes the (1 + C_a/s) factor of the kinetic stress
+        from the steady stress balance; the smoothing keeps one collision's momentum change (an O(Theta)
+        jump of tau_f across the grain within one interval) out of the instantaneous profile.
+        """
+        s = self.state
+        force = np.zeros(s.n)
+        force[:] = added_mass_force(self.added_mass, self.velocity_change_x, 0.0, n_steps * self.dt)
+        interval = np.zeros_like(self.added_mass_source)
+        scratch_phi, scratch_b = np.zeros_like(interval), np.zeros_like(interval)
+        no_beta = np.zeros(s.n)
+        if self.n_columns == 1:
+            deposit_to_cells(s.position[:, 2], s.radius, force, no_beta, self.z_faces, self.area, scratch_phi[0],
+                             interval[0], scratch_b[0])
+        else:
+            deposit_to_columns(s.position[:, 0], s.position[:, 2], s.radius, force, no_beta, self.z_faces,
+                               s.box.length, self.area, scratch_phi, interval, scratch_b)
+        span = self.added_mass_source_time
+        weight = 1.0 if span <= 0.0 else min(1.0, n_steps * self.dt / span)
+        self.added_mass_source += weight * (interval - self.added_mass_source)
+        self.velocity_change_x[:] = 0.0
+
     def solve_fluid(self) -> None:
         """Average the accumulated phi, f, B over the interval and recompute the fluid profile."""
         t0 = _time.perf_counter()
@@ -180,17 +216,22 @@ class Simulation:
                        self.dt, np.zeros_like(s.velocity), self.beta)
             self.fluid_force[:] = 0.0
             self._deposit()
+        elif self.feeds_added_mass:
+            self._update_added_mass_source(self.n_accumulated)
         k = 1.0 / self.n_accumulated
         phi, f, b = self.phi_sum * k, self.f_sum * k, self.b_sum * k
+        source = f + self.added_mass_source if self.feeds_added_mass else f  # f_x of Eq. S1 [rho_p g~]
         t1 = _time.perf_counter()
         if self.n_columns == 1:
-            self.fluid_profile = self.fluid.solve(phi[0], f[0], b[0])
+            self.fluid_profile = self.fluid.solve(phi[0], source[0], b[0])
         else:
-            self.channel_profile = self.fluid.solve_2d(phi, f, b)
+            self.channel_profile = self.fluid.solve_2d(phi, source, b)
             self.fluid_velocity_xz = np.ascontiguousarray(self.channel_profile.u)
-            self.fluid_profile = channel_mean_profile(self.channel_profile, f, self.scene.physics.tau)
+            self.fluid_profile = channel_mean_profile(self.channel_profile, source, self.scene.physics.tau)
         self.fluid_seconds += _time.perf_counter() - t1
         self.last_drag_force_density = f.mean(axis=0)
+        if self.feeds_added_mass:
+            self.last_added_mass_force_density = self.added_mass_source.mean(axis=0)
         self.phi_sum[:] = 0.0
         self.f_sum[:] = 0.0
         self.b_sum[:] = 0.0
@@ -210,6 +251,8 @@ class Simulation:
         apply_drag(s.velocity, s.radius, s.inv_mass, s.fixed, self.u_at_grain, ph.rho_f, ph.nu, ph.drag_c_inf,
                    ph.drag_re_c, self.dt, self.fluid_force, self.beta)
         self._deposit()
+        if self.feeds_added_mass:  # for the added-mass reaction (_update_added_mass_source)
+            self.velocity_change_x += s.velocity[:, 0] - self.velocity_before[:, 0]
 
     # ------------------------------------------------------------------ diagnostics
     def bed_surface(self) -> float:
@@ -359,6 +402,8 @@ class Simulation:
             loop:
                 at a coupling boundary (step % coupling_interval == 0):
                     average phi, f_x, B over the interval -> fluid backend -> new u(z)  (not at step 0)
+                    (f_x = drag + the added-mass reaction -m_a dv_x/dt of the interval, the latter as a running
+                     mean over ADDED_MASS_SOURCE_TIME: _update_added_mass_source)
                     (x-z channel: per column, -> solve_2d -> u(x, z); u(z) = its x-average for outputs)
                     check the state (NaN, overlaps); checkpoint if due (wall clock) or stopping
                     stop if t >= duration, wall time, target error reached, or a signal arrived
@@ -569,7 +614,8 @@ class Simulation:
             parts.append("no fluid (fluid.backend = none): no drag, no added mass")
         else:
             parts.append("drag (C_inf = %g, Re_c = %g, implicit relaxation)" % (ph.drag_c_inf, ph.drag_re_c))
-            parts.append("added mass (C_a = 0.5, as inertial mass)" if ph.added_mass_enabled
+            parts.append("added mass (C_a = 0.5, as inertial mass; its reaction in the fluid's source, running "
+                         "mean over %g time units)" % self.added_mass_source_time if self.scene.added_mass_enabled
                          else "added mass off (s = %g: its effect ~ 1/(2s) is negligible)" % ph.s)
         return "; ".join(parts)
 

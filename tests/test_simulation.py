@@ -52,6 +52,49 @@ def test_momentum_exchange_is_exact(make_scene, tmp_path):
     np.testing.assert_allclose(fluid, grains, rtol=1e-10, atol=0.0)
 
 
+def test_added_mass_reaction_is_in_the_fluid_source(make_scene, tmp_path):
+    """Paper Eq. S1: the fluid's source f_x is the whole fluid force on the grains, drag and added mass. Per
+    coupling interval of n steps (smoothing off, simulation.added_mass_source_time = 0) the source handed to the
+    backend integrates to sum_i <F_drag,i> + sum_i -m_a,i (v_x,i(end) - v_x,i(start))/(n dt), m_a = C_a rho_f V
+    = (0.5/s) m for mobile grains, to round-off (1e-10 of the largest term). Before the added-mass reaction was
+    fed, the source was the drag alone."""
+    scene = make_scene(physics={"Theta": 0.3})
+    sim = new_sim(scene, tmp_path)
+    sim.added_mass_source_time = 0.0
+    s = sim.state
+    m_a = np.where(s.fixed == 0, 0.5 / scene.physics.s * s.mass, 0.0)
+    dz = np.diff(sim.z_faces)
+    seen = {"v": s.velocity[:, 0].copy(), "drag": 0.0, "n": 0}
+    checked = []
+    apply, solve, fluid_solve = sim._apply_fluid_forces, sim.solve_fluid, sim.fluid.solve
+
+    def apply_hook():
+        apply()
+        seen["drag"] += float(np.sum(sim.fluid_force[:, 0]))
+        seen["n"] += 1
+
+    def fluid_hook(phi, f, b):
+        seen["source"] = float(np.sum(f * dz)) * sim.area
+        return fluid_solve(phi, f, b)
+
+    def solve_hook():
+        n = seen["n"]
+        solve()
+        if n:  # not the first (bed-at-rest) solve
+            reaction = -float(np.sum(m_a * (s.velocity[:, 0] - seen["v"]))) / (n * sim.dt)
+            checked.append((seen["source"], seen["drag"] / n, reaction))
+        seen["v"] = s.velocity[:, 0].copy()
+        seen["drag"], seen["n"] = 0.0, 0
+
+    sim._apply_fluid_forces, sim.solve_fluid, sim.fluid.solve = apply_hook, solve_hook, fluid_hook
+    sim.run(3.0)
+    assert len(checked) > 100
+    source, drag, reaction = np.array(checked).T
+    assert np.max(np.abs(reaction)) > 0.05 * np.max(np.abs(drag))  # the grains accelerate: a real reaction
+    scale = np.max(np.abs(drag)) + np.max(np.abs(reaction))
+    np.testing.assert_allclose(source, drag + reaction, rtol=0, atol=1e-10 * scale)
+
+
 # ---------------------------------------------------------------------------------------- steady transport
 STEADY_THETA = 0.2
 SPIN_UP = 80.0  # [sqrt(d/g~)] measured: the bed momentum drifts 2 % of Theta per unit time over t = 20..80
@@ -96,7 +139,7 @@ def stress_profiles(run, t_from, dz=0.5):
 
     prof, plain, inertial = one(samples)
     n = len(samples)
-    blocks = [one(samples[i * n // 4:(i + 1) * n // 4])[2] for i in range(4)]
+    blocks = [one(samples[i * n // 4:(i + 1) * n // 4])[1] for i in range(4)]
     sem = np.std(blocks, axis=0, ddof=1) / 2.0
     return prof, bed_elevation(prof), plain, inertial, sem
 
@@ -104,39 +147,30 @@ def stress_profiles(run, t_from, dz=0.5):
 @pytest.mark.slow
 @pytest.mark.physics
 def test_steady_total_shear_stress_is_theta(steady_run):
-    """tau_f(z) - P_zx(z) = Theta above the bed (the steady horizontal momentum balance; P_zx = P[:, 2, 0]).
+    """tau_f(z) - P_zx(z) = Theta above the bed (the steady horizontal momentum balance; P_zx = P[:, 2, 0], the
+    contact + kinetic stress of the grain mass m).
 
-    The grains' momentum is carried by their inertial mass m (1 + C_a/s) (added mass is on for s = 2.65), so
-    the kinetic stress enters with that mass: P_zx = P_con,zx + (1 + C_a/s) P_kin,zx (profiles use m only,
-    see test_steady_stress_with_grain_mass_misses_added_mass). Tolerance: 2 % of Theta (issue 3) plus 3
-    standard errors of the 4-block spread (the collisional contact stress near the bed surface is noisy:
-    1-2 % with 1600 samples, measured), checked from z_r + 1 d (where phi < 0.5): within one grain
-    diameter of z_r the fluid stress (drag shared by sphere-slice volumes) and the particle stress (centre
-    deltas) differ by O(d^2 df/dz), measured +2 % at z_r + 0.25 d.
+    Added mass is on for s = 2.65 and carried by the inertial mass m (1 + C_a/s); its reaction is in the fluid's
+    source (paper Eq. S1, smoothed over constants.ADDED_MASS_SOURCE_TIME), so the fluid loses the momentum
+    flux C_a/s P_kin,zx that the added mass carries and the plain P_zx closes the balance. (With the drag-only
+    source the balance needed P_con,zx + (1 + C_a/s) P_kin,zx and fell short by C_a/s P_kin,zx, 3-4 % of Theta,
+    with the plain P_zx: this test failed then.) Tolerance: 2 % of Theta (issue 3) plus 3 standard errors of
+    the 4-block spread (the collisional contact stress near the bed surface is noisy: 1-2 % with 1600
+    samples, measured), checked from z_r + 1 d (where phi < 0.5): within one grain diameter of z_r the fluid
+    stress (drag shared by sphere-slice volumes) and the particle stress (centre deltas) differ by
+    O(d^2 df/dz), measured +2 % at z_r + 0.25 d.
     """
     prof, z_r, plain, inertial, sem = stress_profiles(steady_run, SPIN_UP)
     theta = STEADY_THETA
     above = (prof.z >= z_r + 1.0) & (prof.phi < 0.5) & (prof.z < 9.0)
     assert np.count_nonzero(above) >= 4
-    dev = inertial[above] / theta - 1.0
+    dev = plain[above] / theta - 1.0
     tol = 0.02 + 3.0 * sem[above] / theta
     table = "\n".join(f"z = {z:5.2f}  phi = {p:.3f}  (tau_f - P_zx)/Theta = {1 + d:.4f} +- {e / theta:.4f}"
                       for z, p, d, e in zip(prof.z[above], prof.phi[above], dev, sem[above]))
     assert np.all(np.abs(dev) <= tol), f"z_r = {z_r}\n{table}"
     # far above the grains the fluid carries all of it
-    assert abs(inertial[prof.z > 9.0][0] / theta - 1.0) < 1e-3
-
-
-@pytest.mark.slow
-@pytest.mark.physics
-def test_steady_stress_with_grain_mass_misses_added_mass(steady_run):
-    """Documents a finding: with the kinetic stress of the grain mass only (postprocess.profiles P), the
-    balance is short by C_a/s * P_kin,zx ~ 3 % of Theta in the transport layer (the added-mass momentum flux,
-    which neither the recorded fluid_force nor the fluid's source f contains). Fails when that is fixed."""
-    prof, z_r, plain, inertial, sem = stress_profiles(steady_run, SPIN_UP)
-    layer = (prof.z >= z_r + 0.5) & (prof.z <= z_r + 1.5)
-    assert np.min(plain[layer] / STEADY_THETA) < 0.98
-    assert np.all(inertial[layer] - plain[layer] > 0.0)
+    assert abs(plain[prof.z > 9.0][0] / theta - 1.0) < 1e-3
 
 
 @pytest.mark.slow

@@ -3,7 +3,8 @@
 Buoyancy is vertical only (paper supplement, Eq. S16: no streamwise buoyancy in steady homogeneous flow) and
 is part of the reduced gravity g~. Added mass C_a rho_f V (Du/Dt - dv/dt) reduces to -C_a rho_f V dv/dt because
 the steady, horizontally homogeneous fluid has Du/Dt = 0; it is therefore carried by the inertial mass in
-``ParticleState.inv_mass``.
+``ParticleState.inv_mass``. Its reaction enters the fluid's source (Eq. S1) as an interval deposit with a
+running mean (``Simulation._update_added_mass_source``).
 """
 import math
 

@@ -74,6 +74,8 @@ def save_checkpoint(sim, path=None) -> Path:
             arrays["fluid_state_" + key] = np.asarray(value)
         if sim.fluid_velocity_xz is not None:  # x-z channel: the u(x, z) the grains feel
             arrays["fluid_velocity_xz"] = sim.fluid_velocity_xz
+        if getattr(sim, "feeds_added_mass", False):  # the smoothed added-mass reaction (a running mean)
+            arrays["added_mass_source"] = sim.added_mass_source
     if getattr(sim, "profile_sums", None) is not None:
         arrays.update(sim.profile_sums.state_dict())
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
@@ -207,5 +209,8 @@ def _restore(sim, meta: dict, arrays: dict) -> None:
         sim.last_drag_force_density = arrays["last_drag_force_density"]
         if "fluid_velocity_xz" in arrays:
             sim.fluid_velocity_xz = np.ascontiguousarray(arrays["fluid_velocity_xz"])
+        if "added_mass_source" in arrays and getattr(sim, "feeds_added_mass", False):
+            sim.added_mass_source[:] = arrays["added_mass_source"]
+            sim.last_added_mass_force_density = sim.added_mass_source.mean(axis=0)
         sim.fluid.load_state_dict({k[len("fluid_state_"):]: v for k, v in arrays.items()
                                    if k.startswith("fluid_state_")})
