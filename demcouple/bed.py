@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from demcouple.bed_lattice import glued_layer_shape
+from demcouple.bed_lattice import glued_layer_shape, poured_lattice_shape
 from demcouple.dem.system import ContactParameters, DEMSystem
 from demcouple.state import Box, ParticleState
 
@@ -82,7 +82,7 @@ def bed_key(scene) -> dict:
     import numba
 
     d, p, n = scene.domain, scene.physics, scene.numerics
-    key = {"format": BED_FORMAT, "dims": d.dims, "length": d.length, "width": d.width, "height": d.height,
+    key = {"format": BED_FORMAT, "dims": d.dims, "length": d.length, "width": d.width,
            "n_particles": d.n_particles_resolved, "polydispersity": p.polydispersity, "seed": scene.run.seed,
            "stiffness": scene.stiffness, "restitution": p.restitution, "friction": p.friction,
            "tangential_stiffness_ratio": n.tangential_stiffness_ratio, "dt": scene.dt, "skin": n.skin,
@@ -160,9 +160,7 @@ def glued_layer(rng, diameters_source, length: float, width: float, dims: str, p
 
 def poured_grains(rng, n: int, length: float, width: float, dims: str, polydispersity: float, z0: float):
     """Mobile grains on a loose jittered lattice (spacing > largest diameter) above z0."""
-    spacing = 1.0 + polydispersity + 0.15
-    nx = max(1, int(math.floor(length / spacing)))
-    ny = 1 if dims == "quasi2d" else max(1, int(math.floor(width / spacing)))
+    nx, ny, spacing = poured_lattice_shape(length, width, dims, polydispersity)
     per_layer = nx * ny
     k = np.arange(n)
     ix, iy, iz = k % nx, (k // nx) % ny, k // per_layer
@@ -197,7 +195,9 @@ def pour(scene, rng: np.random.Generator) -> ParticleState:
                  *shape)
         mob_pos, mob_r = np.vstack([mob_pos, extra_pos]), np.concatenate([mob_r, extra_r])
         n_mobile += extra_r.size
-    height = max(dm.height, float(np.max(mob_pos[:, 2])) + 2.0)
+    # the settling box's lid 2 d above the highest poured grain, never reached by grains that fall from rest: the
+    # bed does not depend on domain.height (an automatic height that follows Theta keeps one bed for every Theta)
+    height = float(np.max(mob_pos[:, 2])) + 2.0
     return ParticleState.from_arrays(np.vstack([glued_pos, mob_pos]), np.concatenate([glued_r, mob_r]),
                                      np.concatenate([np.ones(glued_r.shape[0]), np.zeros(n_mobile)]),
                                      Box(dm.length, width, height))

@@ -24,14 +24,22 @@ def test_key_changes_with_what_the_bed_depends_on(make_scene):
     key = bed_key(base)
     assert key["dt"] == base.dt and key["skin"] == base.numerics.skin and key["code"] == settling_code_version()
     for sections in ({"numerics": {"dt": 0.5 * base.dt}}, {"numerics": {"skin": 0.4}},
-                     {"numerics": {"tangential_stiffness_ratio": 0.5}}, {"domain": {"height": 40.0}},
+                     {"numerics": {"tangential_stiffness_ratio": 0.5}},
                      {"domain": {"length": 21.0}}, {"physics": {"polydispersity": 0.1}},
                      {"physics": {"friction": 0.4}}, {"physics": {"restitution": 0.8}}, {"run": {"seed": 2}}):
         assert bed_key(make_scene(**sections)) != key, sections
-    # the fluid and the flow do not enter: one bed serves every Theta with the same contact stiffness
+    # the fluid, the flow and the domain height do not enter: one bed serves every Theta with the same stiffness
     other_theta = make_scene(physics={"Theta": 0.1})
     assert other_theta.stiffness == base.stiffness
     assert bed_key(other_theta) == key
+    assert bed_key(make_scene(domain={"height": 40.0})) == key
+
+
+def test_settled_bed_does_not_depend_on_the_domain_height(make_scene):
+    low, high = make_scene(domain={"height": 12.0}), make_scene(domain={"height": 60.0})
+    a = settle(low, np.random.default_rng(low.run.seed))
+    b = settle(high, np.random.default_rng(high.run.seed))
+    np.testing.assert_array_equal(a.position, b.position, strict=True)
 
 
 def test_key_changes_with_the_settling_code(make_scene, monkeypatch):
