@@ -79,3 +79,10 @@ def test_new_realisation_lies_inside_the_ensemble_spread(reference, new_run):
                f"sigma, allowed {K_SIGMA:g}; if the change is meant, regenerate (tests/reference/README.md)")
         print(msg)
         assert abs(value - st["mean"]) <= tol, msg
+    # the averaging window follows the documented rule (docs/scene_reference.md, "Steady state")
+    if new_run["steady"]:
+        assert new_run["steady_from"] == new_run["t_steady"] <= 0.75 * new_run["t_end"] + 1e-9
+    else:
+        assert new_run["t_steady"] is None
+        assert new_run["steady_from"] == pytest.approx(0.5 * new_run["t_end"], rel=1e-3)
+    assert isinstance(new_run["steady_final_check"], bool)

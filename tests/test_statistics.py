@@ -297,3 +297,8 @@ def test_simulation_reports_steady_without_flipping(make_scene, tmp_path):
     summary = sim.summary()
     assert summary["steady"] is True and summary["t_steady"] == sim.t_steady
     assert isinstance(summary["steady_final_check"], bool)
+    # item 23: the summary says whether its error bar converged and how many independent samples it rests on
+    window = q[t >= summary["steady_from"]]
+    ba = mean_with_error(window)
+    assert summary["Q_star_err"] == ba.std_error and summary["Q_star_err_converged"] is ba.converged
+    assert summary["Q_star_n_effective"] == pytest.approx(window.size / ba.correlation_time)
