@@ -207,7 +207,7 @@ def test_failure_before_the_run_folder_exists_names_a_traceback_file(tmp_path):
         where.unlink()
 
 
-def _wait_for_line(proc, path, text, timeout=180):
+def _wait_for_line(proc, path, text, timeout=600):
     import time
 
     t0 = time.monotonic()
@@ -231,7 +231,7 @@ def test_signal_while_settling_says_so_and_caches_nothing(sig, status, tmp_path)
     try:
         _wait_for_line(proc, out / "run.log", "preparing the bed")
         proc.send_signal(sig)
-        _, err = proc.communicate(timeout=120)
+        _, err = proc.communicate(timeout=600)  # on a fresh clone the kernels compile first (minutes)
     finally:
         if proc.poll() is None:
             proc.kill()
