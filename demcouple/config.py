@@ -47,7 +47,7 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 
 from demcouple import constants as C
 from demcouple import material as _material
-from demcouple.bed_lattice import glued_layer_shape
+from demcouple.bed_lattice import glued_layer_shape, poured_lattice_top
 from demcouple.dem import timestep as _timestep
 
 __all__ = [
@@ -856,6 +856,14 @@ class Scene:
             object.__setattr__(self, "domain", dataclasses.replace(self.domain, height=height))
             object.__setattr__(self, "height_auto", True)
         self._check_periods_and_slab()
+        if not self.run.settle:  # the run starts from the poured lattice (bed.pour): it must fit under the top
+            dm = self.domain
+            top = poured_lattice_top(dm.length, dm.width, dm.dims, self.physics.polydispersity,
+                                     dm.n_particles_resolved - dm.n_glued)
+            _range("domain.height", dm.height, top + MIN_HEADROOM,
+                   meaning=f"with run.settle = false the top wall height in d (the poured lattice reaches {top:.4g} d "
+                           f"+ {MIN_HEADROOM:g} d headroom)",
+                   fix="raise domain.height or omit it, or settle the bed (run.settle = true)")
         if self.fluid.grid_top is None:
             object.__setattr__(self, "fluid", dataclasses.replace(self.fluid, grid_top=float(self.domain.height)))
         bed = self.domain.bed_height_estimate
