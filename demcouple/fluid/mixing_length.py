@@ -30,7 +30,7 @@ or accept it: u there is ~1e-3 of the flow above).
 Nonlinearity: the mixing length is integrated upward from the current u (Picard), the stress is Newton-
 linearised in g (τ ≈ τ(g⁰) + ρf(1 − φ)(ν + 2 l² |g⁰|)(g − g⁰)), and the tridiagonal system for u is solved by
 the Thomas algorithm, until the relative change of u is below the tolerance. The iterates are combined by
-Anderson mixing (depth ANDERSON_DEPTH, ``solve_column``): l_m depends on |u| below, so where u changes sign in
+Anderson mixing (``solve_column``, ANDERSON_STRATEGIES): l_m depends on |u| below, so where u changes sign in
 a bed (backflow under coarse saltating grains, Ga >~ 1000) the plain iteration cycles or crawls. S3 is integrated for
 q = sqrt(l_m): dq/dz = κ (1 − exp(−X q))/(2q), X = sqrt(|u|/(R_c ν)), which is regular at q = 0 (→ κ X/2),
 whereas l_m = 0 is a spurious solution of S3 itself (not Lipschitz at the wall). This selects the physical
@@ -54,11 +54,12 @@ from demcouple.coupling.backends import FluidProfile, FluidSolverError
 logger = logging.getLogger(__name__)
 
 PHI_FLOOR = 1e-3  # [-] floor of 1 − φ: φ → φmax (or a lattice slab with φ ≈ 1) must not zero the viscosity
-ANDERSON_DEPTH = 2  # [-] differences kept by the Anderson mixing of solve_column
-ANDERSON_RESTART_RATIO = 0.9  # [-] drop the history when the residual falls by less than this per iteration
-# Measured on two captured coarse-bed calls (s = 2.65, Ga = 2000) and three rescaled ones (Ga = 1e4, s = 2000),
-# warm and cold starts, to 1e-10: depth 2 with this restart 11-40 iterations in all ten; without the restart
-# two stall (5e-4 after 400); depth 3 with it two stall; plain iteration (depth 0) three cycle (4e-2, 7e-3).
+# Mixing strategies (Anderson depth, restart ratio: the history is dropped when the residual max|G(u) - u|/max|G|
+# falls by less than this factor in one iteration) tried in turn for each relaxation. Measured on three captured
+# coarse-bed calls (s = 2.65, Ga = 2000) and three rescaled to Ga = 1e4 and s = 2000, warm and cold starts, to
+# 1e-10: (2, 1.0) converges in all twelve (9-51 iterations); (2, 0.9) fails one of them, (2, no restart) two,
+# (1, 1.0) two, the plain iteration (0) four (cycles at 1.6e-2, 7e-3). The strategies fail on different calls.
+ANDERSON_STRATEGIES = ((2, 1.0), (2, 0.9), (0, math.inf))
 STATUS_CONVERGED = 0
 STATUS_NOT_CONVERGED = 1
 STATUS_NOT_FINITE = 2
@@ -433,7 +434,7 @@ class MixingLengthColumn:
     def __init__(self, faces, rho_f: float, nu: float, tau: float, kappa: float = KAPPA,
                  R_c: float = MIXING_LENGTH_RC, tolerance: float = 1e-10, max_iterations: int = 200,
                  relaxations: tuple[float, ...] = (1.0, 0.5, 0.25), phi_floor: float = PHI_FLOOR,
-                 anderson_depth: int = ANDERSON_DEPTH):
+                 strategies: tuple[tuple[int, float], ...] = ANDERSON_STRATEGIES):
         faces = np.ascontiguousarray(faces, dtype=np.float64)
         if faces.ndim != 1 or faces.shape[0] < 2:
             raise ValueError("faces must be a 1D array of at least 2 heights [d]")
@@ -456,10 +457,10 @@ class MixingLengthColumn:
         self.phi_floor = float(phi_floor)
         n = self.n_cells
         self._work = [np.empty(n) for _ in range(5)]
-        if int(anderson_depth) < 0:
-            raise ValueError("anderson_depth must be >= 0")
-        self.anderson_depth = int(anderson_depth)
-        self._history = np.zeros((2 * self.anderson_depth + 2, n))
+        self.strategies = tuple((int(depth), float(ratio)) for depth, ratio in strategies)
+        if not self.strategies or min(depth for depth, _ in self.strategies) < 0:
+            raise ValueError("need at least one (Anderson depth >= 0, restart ratio) strategy")
+        self._history = np.zeros((2 * max(depth for depth, _ in self.strategies) + 2, n))
         self._info = np.zeros(2)
         self.last_u: np.ndarray | None = None
         self.retries = 0  # attempts beyond the first, summed over all solves
@@ -523,24 +524,28 @@ class MixingLengthColumn:
         tau_f = np.empty(self.n_cells)
         lower, diag, upper, rhs, u_new = self._work
         messages = []
-        for attempt, relaxation in enumerate(self.relaxations):
+        # attempts: each relaxation with each mixing strategy (ANDERSON_STRATEGIES, the first from the warm
+        # start), then the next relaxation from the cold start
+        attempts = [(r, depth, ratio) for r in self.relaxations for depth, ratio in self.strategies]
+        for attempt, (relaxation, depth, ratio) in enumerate(attempts):
             u = u0.copy()
             status = solve_column(self.faces, one_minus_phi, f_a, b_a, u_prev_a, self.rho_f, self.nu, self.tau,
-                                  self.kappa, self.R_c, self.tolerance, self.max_iterations, relaxation,
-                                  ANDERSON_RESTART_RATIO,
-                                  u, l_m, tau_f, lower, diag, upper, rhs, u_new, self._history, self._info)
+                                  self.kappa, self.R_c, self.tolerance, self.max_iterations, relaxation, ratio,
+                                  u, l_m, tau_f, lower, diag, upper, rhs, u_new, self._history[:2 * depth + 2],
+                                  self._info)
             if status == STATUS_CONVERGED:
                 self.last_u = u.copy()
                 return FluidProfile(z=self.faces.copy(), u=u, l_m=l_m, tau_f=tau_f, phi=phi_a.copy(),
                                     iterations=int(self._info[0]), residual=float(self._info[1]))
             why = "non-finite velocity" if status == STATUS_NOT_FINITE else \
                 f"relative change {self._info[1]:.3e} > tolerance {self.tolerance:.1e}"
-            messages.append(f"relaxation {relaxation}: {why} after {int(self._info[0])} iterations")
-            if attempt + 1 < len(self.relaxations):
+            messages.append(f"relaxation {relaxation} (Anderson depth {depth}): {why} after "
+                            f"{int(self._info[0])} iterations")
+            if attempt + 1 < len(attempts):
                 self.retries += 1
-                logger.warning("fluid column did not converge (%s); retrying with relaxation %s",
-                               messages[-1], self.relaxations[attempt + 1])
-            if initial is None and self.last_u is not None and attempt == 0:
+                logger.warning("fluid column did not converge (%s); retrying with relaxation %s, Anderson depth %s",
+                               messages[-1], attempts[attempt + 1][0], attempts[attempt + 1][1])
+            if initial is None and self.last_u is not None and attempt == len(self.strategies) - 1:
                 u0 = self.cold_start(phi_a, f_a)  # a bad warm start is the usual culprit: restart cold
         raise FluidSolverError("mixing-length column failed to converge (" + "; ".join(messages) +
                                f"); n_cells={self.n_cells}, tau={self.tau}, max phi={phi_a.max():.3f}, "

@@ -210,30 +210,33 @@ def check_solution(p, faces, phi, f, B, u_prev, rho_f, nu, tau):
     np.testing.assert_allclose(p.tau_f, stress, rtol=0, atol=1e-5 * tau)
 
 
-@pytest.mark.parametrize("name", ["coarse_bed_column.npz", "coarse_bed_column_2.npz"])
+@pytest.mark.parametrize("name", ["coarse_bed_column.npz", "coarse_bed_column_2.npz", "coarse_bed_column_3.npz"])
 def test_coarse_bed_column_converges(name):
-    """Two captured calls, as a run makes them (tolerance 1e-8 and 200 iterations of fluid.tolerance and
+    """Three captured calls, as a run makes them (tolerance 1e-8 and 200 iterations of fluid.tolerance and
     fluid.max_iterations, warm start = u_prev). Before Anderson mixing the first failed at all three
     relaxations (relative change 7.2e-3, 1.0e-6, 3.2e-6 after 200 iterations: a cycle at 1, a crawl from the
-    cold restart at 0.5 and 0.25) and the run exited 3; the second defeated Anderson mixing without the
-    restart safeguard (4.4e-2, 2.0e-3, 1.9e-3) while the plain iteration converges in 60."""
+    cold restart at 0.5 and 0.25) and the run exited 3; the second defeated Anderson mixing without a
+    restart (4.4e-2, 2.0e-3, 1.9e-3) while the plain iteration converges in 60; the third defeated Anderson
+    with the restart at a residual ratio 0.9 (1.6e-2, 1.03e-8, 3.0e-6). All three converge now, at the first
+    or a later strategy (ANDERSON_STRATEGIES) from the warm start."""
     faces, phi, f, B, u_prev, rho_f, nu, tau = coarse_bed_inputs(2.65, 2000.0, 0.5, COARSE_BED.parent / name)
     col = MixingLengthColumn(faces, rho_f, nu, tau, tolerance=1e-8, max_iterations=200)
     col.last_u = u_prev.copy()
     p = col.solve(phi, f, B)
-    assert col.retries == 0 and p.iterations <= 50, (col.retries, p.iterations)
+    assert col.retries < len(col.strategies), col.retries  # no cold restart needed
     check_solution(p, faces, phi, f, B, u_prev, rho_f, nu, tau)
 
 
 @pytest.mark.parametrize("s,Ga,Theta", LARGE_GA_CASES)
 def test_column_converges_at_large_Ga_without_retry(s, Ga, Theta):
     """Coarse grains in water (s = 2.65) and in air (s = 2000) at Ga = 2000 and 1e4: the first attempt
-    (relaxation 1, warm start) converges to 1e-10 within 60 iterations (measured 9-20), with no retry.
+    (relaxation 1, warm start, Anderson depth 2) converges to 1e-10 within 100 iterations, with no retry.
+    (A cold start to 1e-10 took 9-51, measured.)
     Before Anderson mixing the plain iteration cycled (Ga = 2000), crawled (s = 2.65, Ga = 1e4: 1.2e-5 after 60,
     126 iterations to 1e-8); s = 2000, Ga = 1e4 converged in 18 before as well."""
     faces, phi, f, B, u_prev, rho_f, nu, tau = coarse_bed_inputs(s, Ga, Theta)
-    col = MixingLengthColumn(faces, rho_f, nu, tau, tolerance=1e-10, max_iterations=60, relaxations=(1.0,))
+    col = MixingLengthColumn(faces, rho_f, nu, tau, tolerance=1e-10, max_iterations=100, relaxations=(1.0,))
     col.last_u = u_prev.copy()
     p = col.solve(phi, f, B)
-    assert p.residual < 1e-10
+    assert p.residual < 1e-10 and col.retries == 0, (p.iterations, col.retries)
     check_solution(p, faces, phi, f, B, u_prev, rho_f, nu, tau)

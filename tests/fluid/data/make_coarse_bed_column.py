@@ -4,13 +4,14 @@
 
 Runs tests/conftest.py's SMALL_SCENE (20 d slab, 5 layers, run.seed = 1) with s = 2.65, Ga = 2000, Θ = 0.5
 (about 7 mm gravel in water) and wraps its fluid's ``solve`` (the Simulation is not edited). Each call is
-first tried with the solver as it was before Anderson mixing (``anderson_depth = 0``, relaxations 1, 0.5, 0.25
+first tried with the solver as it was before Anderson mixing (``strategies = ((0, inf),)``, relaxations 1, 0.5, 0.25
 with a cold restart); the inputs (φ, f, B, u_prev = the backend's previous solution) of the first call on
 which all three fail are written, with the grid and a ``meta`` JSON (scene, time, code). The run itself
 continues with the current solver. Takes a few minutes; stops at the first such call.
 """
 import argparse
 import json
+import math
 import subprocess
 import sys
 import tempfile
@@ -45,7 +46,7 @@ def main():
     def solve(phi, f, B=None, u_prev=None, initial=None):
         if column.last_u is not None and not found:
             old = MixingLengthColumn(column.faces, column.rho_f, column.nu, column.tau, column.kappa, column.R_c,
-                                     column.tolerance, column.max_iterations, anderson_depth=0)
+                                     column.tolerance, column.max_iterations, strategies=((0, math.inf),))
             old.last_u = column.last_u.copy()
             try:
                 old.solve(phi, f, B)
