@@ -20,6 +20,7 @@ import argparse
 import gzip
 import math
 import os
+import resource
 import shutil
 import subprocess
 import tempfile
@@ -342,7 +343,6 @@ def compile_times():
     """Wall of `demcouple run` on a tiny scene (bed settled beforehand) with a fresh NUMBA_CACHE_DIR (cold: every
     kernel compiled, as on a fresh clone) and again with the cache it filled (warm), in subprocesses. The
     printed times are whole runs (import, scene, 2 time units of a 20 d bed, outputs)."""
-    import tempfile
     root = HERE.parent
     exe = root / ".venv" / "bin" / "demcouple"
     cmd = [str(exe) if exe.exists() else "demcouple", "run", str(root / "examples" / "fluvial.toml"),
@@ -351,17 +351,22 @@ def compile_times():
         fresh = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "numba_cache"))
         walls = {}
         # first settle the bed (user's cache), so that cold and warm differ only by the compile
+        cpu = {}
         for label, env in (("settle", dict(os.environ)), ("cold", fresh), ("warm", fresh)):
             t0 = time.perf_counter()
+            c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             done = subprocess.run(cmd + ["--out", str(Path(tmp) / label), "--set", f"run.bed_cache={tmp}/beds"],
                                   env=env, capture_output=True, text=True)
             walls[label] = time.perf_counter() - t0
+            c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu[label] = c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime
             if done.returncode != 0:
                 print(f"  {label} run failed: {done.stderr.strip().splitlines()[-1:]}")
                 return
-        print(f"  empty cache (a fresh clone's first run): {walls['cold']:.1f} s wall; filled cache: "
-              f"{walls['warm']:.1f} s; compile = difference = {walls['cold'] - walls['warm']:.1f} s")
-        print(f"compile_seconds_cold: {walls['cold']:.1f}  compile_seconds_warm: {walls['warm']:.1f}")
+        print(f"  empty cache (a fresh clone's first run): {walls['cold']:.1f} s wall, {cpu['cold']:.1f} s CPU; "
+              f"filled cache: {walls['warm']:.1f} s wall, {cpu['warm']:.1f} s CPU; compile = difference = "
+              f"{cpu['cold'] - cpu['warm']:.1f} s CPU")
+        print(f"compile_seconds_cold: {cpu['cold']:.1f}  compile_seconds_warm: {cpu['warm']:.1f}  (CPU s, whole run)")
 
 
 # ------------------------------------------------------------------ main
