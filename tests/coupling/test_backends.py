@@ -70,7 +70,8 @@ def test_unconverged_solve_retries_then_raises(caplog):
     phi, f, B = bed_forcing(faces)
     with pytest.raises(FluidSolverError, match="failed to converge"):
         fluid.solve(phi, f, 100.0 * B)
-    assert fluid.retries == 2
+    col = fluid.column  # every relaxation with every mixing strategy was tried
+    assert fluid.retries == len(col.relaxations) * len(col.strategies) - 1
     assert "retrying" in caplog.text
 
 
