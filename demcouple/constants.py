@@ -46,6 +46,6 @@ RANDOM_CLOSE_PACKING_2D_DISKS = 0.82  # [-] area fraction of 2D disks, Berryman 
 # with u*^2/g~. TOP_RISE_PER_U_STAR_SQUARED is the largest (grain top - bed height estimate)/(u*^2/g~) measured
 # in real aeolian runs (benchmarks/top_wall_height.py); the automatic top wall is AUTO_HEIGHT_MARGIN times
 # that rise above the bed estimate, and at least AUTO_HEIGHT_MIN_HEADROOM above it (bedload, low u*).
-TOP_RISE_PER_U_STAR_SQUARED = 1.5  # [-] measured maximum
+TOP_RISE_PER_U_STAR_SQUARED = 1.7  # [-] issue 10: tops at 300 d reached at Theta = 0.087, s = 2000 (>= 1.66)
 AUTO_HEIGHT_MARGIN = 2.0  # [-]
 AUTO_HEIGHT_MIN_HEADROOM = 50.0  # [d]

@@ -29,12 +29,15 @@ def test_default_height_is_the_ballistic_bound_of_the_scene():
     assert scene.domain.height == auto_domain_height(scene.physics, scene.domain)
     assert scene.top_wall_bound == pytest.approx(expected) == ballistic_top_height(scene.physics, scene.domain)
     assert scene.fluid.grid_top == scene.domain.height and scene.height_warning() is None
-    # the rise of the highest grains in the runs (the top at 300 d reached at Theta = 0.087) is inside
-    assert scene.domain.height > 300.0 + 2.0 * C.TOP_RISE_PER_U_STAR_SQUARED * u2 - 300.0
+    # measured (docs/scene_reference.md, "The top wall"): at Theta = 0.087 grains reached the top at
+    # 300 d (a lower bound of their rise) and 205 d in benchmarks/top_wall_height.py; the automatic top leaves
+    # the margin on the larger rise
+    assert scene.domain.height - bed >= C.AUTO_HEIGHT_MARGIN * (298.0 - bed)
+    assert C.AUTO_HEIGHT_MARGIN >= 2.0
     # it scales with u*^2 = s Theta ...
     windy = scene.replace(physics={"Theta": 0.2})
     assert windy.height_auto and windy.domain.height - bed == pytest.approx(
-        (scene.domain.height - bed) * 0.2 / 0.087, abs=1.0)
+        (scene.domain.height - bed) * 0.2 / 0.087, abs=1.0 + 0.2 / 0.087)  # each height rounded up to 1 d
     assert windy.fluid.grid_top == windy.domain.height
     # ... and a bedload scene keeps the minimum headroom above its bed
     fluvial = scene_from_dict({"physics": {"s": 2.65, "Ga": 50.0, "Theta": 0.2}})
