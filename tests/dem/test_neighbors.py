@@ -193,3 +193,20 @@ def test_cell_keys_do_not_depend_on_domain_height(rng):
     system = DEMSystem(state, PARAMS, 1e-3, np.zeros(3), SKIN)
     assert listed_pairs(system.neighbors) == {(0, 1)}
     assert state.force[0, 0] < 0.0 and state.force[1, 0] == -state.force[0, 0]
+
+
+@pytest.mark.parametrize("dims", ["quasi2d", "3d"])
+def test_pair_list_on_the_smallest_periodic_cell_grid(rng, dims):
+    """3 cells per periodic direction (the fewest the -1/0/+1 stencil allows): every stencil row wraps, so the
+    merged x-ranges of the build (one key range per row, two where it wraps) are all exercised."""
+    n = 120
+    cell = 2 * 0.6 + SKIN  # 2 r_max + skin (radius below), the NeighborList's cell size
+    box = Box(3 * cell + 0.05, 3 * cell + 0.05 if dims == "3d" else 0.0, 100.0)
+    pos = rng.uniform([0, 0, 0.5], [box.length, box.width, 8.0], size=(n, 3))
+    radius = 0.5 * rng.uniform(0.8, 1.2, n)
+    state = ParticleState.from_arrays(pos, radius, np.zeros(n, np.uint8), box)
+    system = DEMSystem(state, PARAMS, 1e-3, np.zeros(3), SKIN)
+    nl = system.neighbors
+    assert nl.nx == 3 and nl.ny == (3 if dims == "3d" else 1)
+    want = oracles.brute_force_pairs(state.position, state.radius, state.fixed, box.length, box.width, SKIN)
+    assert listed_pairs(nl) == want and nl.n_pairs == len(want)
