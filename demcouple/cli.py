@@ -337,6 +337,8 @@ def cmd_check(args) -> int:
         return _error(f"{args.scene}: no such scene file")
     if scene.material is not None:
         print(scene.material_summary())
+    if scene.height_warning():
+        print(f"demcouple: warning: {scene.height_warning()}", file=sys.stderr)
     print(scene.to_toml(), end="")
     return 0
 

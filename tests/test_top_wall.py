@@ -116,3 +116,15 @@ def test_summary_of_a_run_below_the_top_is_clean_and_records_the_highest_grain(m
     apex = start + speed**2 / 2.0
     assert out["z_max_reached"] == pytest.approx(apex, abs=0.02)
     assert out["z_max_reached"] < out["domain_height"] - 2.0
+
+
+def test_check_warns_about_an_explicit_height_below_the_bound():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "demcouple", "check", str(ROOT / "examples" / "aeolian.toml"),
+                        "--set", "domain.height=300"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and "domain.height = 300" in r.stderr and "ballistic bound" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "demcouple", "check", str(ROOT / "examples" / "aeolian.toml")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and "warning" not in r.stderr and "height = 350.0" in r.stdout
