@@ -195,7 +195,7 @@ def profile(ag: Agitated, n_steps):
     box = s.box
     t = dict.fromkeys(["kick_drift", "rebuild check", "neighbour build", "pair forces", "gather", "wall",
                        "shear drag", "kick"], 0.0)
-    clock = time.perf_counter
+    clock = time.process_time  # CPU time of this process: other users of a shared machine do not inflate it
     for _ in range(n_steps):
         t0 = clock()
         integrators.kick_drift(s.position, s.velocity, s.omega, s.force, s.torque, s.mass, s.inv_mass,
@@ -226,7 +226,7 @@ def profile(ag: Agitated, n_steps):
         for k, a, b in zip(t, (t0, t1, t2, t3, t4, t5, t6, t7), (t1, t2, t3, t4, t5, t6, t7, t8)):
             t[k] += b - a
     total = sum(t.values())
-    print(f"  per-kernel profile, quasi-2D bed, {n_steps} steps, {nl.n_pairs / s.n:.2f} listed pairs/grain:")
+    print(f"  per-kernel CPU profile, quasi-2D bed, {n_steps} steps, {nl.n_pairs / s.n:.2f} listed pairs/grain:")
     for k, v in t.items():
         print(f"    {k:16s} {1e6 * v / n_steps:9.1f} us/step  {100 * v / total:5.1f} %")
     print(f"    {'total':16s} {1e6 * total / n_steps:9.1f} us/step")

@@ -79,8 +79,8 @@ def deposit_sphere(zc, r, fx, fb, faces, inv_volume, phi_out, f_out, b_out):
     """Add one sphere's slice shares to the column phi_out, f_out, b_out (n_cells,) (module docstring).
 
     zc, r [d]: centre height and radius; fx, fb: the grain's force and drag coefficient per unit sphere
-    volume; inv_volume (n_cells,) [1/d³]: 1/(cell volume), from ``inverse_cell_volumes``. The part below faces[0] goes to cell 0, the
-    part above faces[-1] to the last cell. Cost O(log n_cells + cells spanned).
+    volume; inv_volume (n_cells,) [1/d³]: 1/(cell volume), from ``inverse_cell_volumes``. The part below
+    faces[0] goes to cell 0, the part above faces[-1] to the last cell. Cost O(log n_cells + cells spanned).
     """
     n_cells = faces.shape[0] - 1
     k = find_cell(faces, zc - r)
