@@ -13,7 +13,8 @@ Phases (CPU time of this process, so that other users of a shared machine inflat
 DEM = the velocity-Verlet step with contacts (DEMSystem.step_positions + step_velocities); coupling = u at the
 grains + drag relaxation + sphere-slice deposit (Simulation._apply_fluid_forces); sums = every-step
 dissipation sums (diagnostics.symmetric_power_sums) and on-the-fly profiles (ProfileSums.accumulate);
-fluid = averaging + fluid solves at coupling boundaries (Simulation.solve_fluid); other = the rest of Simulation.run (outputs off: checks, steady-state tests, the Python loop).
+fluid = averaging + fluid solves at coupling boundaries (Simulation.solve_fluid); other = the rest of
+Simulation.run (outputs off: checks, steady-state tests, the Python loop).
 `coupled_over_dem_only: <ratio>` = CPU time of a coupled step / that of a bare DEM step on a copy of the same
 bed (no drag, no fluid), timed in interleaved blocks in the same run (target <= 1.3: coupling and sums <= 30 %
 of the DEM step).
