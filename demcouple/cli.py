@@ -323,6 +323,8 @@ def _print_summary(summary: dict, out: Path) -> None:
     steady = f"steady since t = {summary['t_steady']:.1f}" if summary["steady"] else "NOT steady (averages of the last half)"
     print(f"Q* = {pm('Q_star')}   M* = {pm('M_star')}   vx* = {pm('vx_star')}   ({steady}, t_end = "
           f"{summary['t_end']:.1f})")
+    if summary.get("clean") is False:  # the top wall was touched: steady or not, the numbers are suspect
+        print(f"NOT clean: {summary['clean_reason']}")
     print(f"outputs: {out}/run.h5, {out}/summary.json, {out}/vtk/grains.pvd, {out}/run.log")
 
 
