@@ -6,13 +6,12 @@ from __future__ import annotations
 import math
 import tempfile
 
+import hypothesis
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
-hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
-
-from demcouple.config import SceneError, scene_from_dict  # noqa: E402
+from demcouple.config import SceneError, scene_from_dict
 
 BASE = {"physics": {"s": 2.65, "Ga": 50.0, "Theta": 0.2}}
 
