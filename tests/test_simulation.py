@@ -152,9 +152,11 @@ def test_steady_total_shear_stress_is_theta(steady_run):
 
     Added mass is on for s = 2.65 and carried by the inertial mass m (1 + C_a/s); its reaction is in the fluid's
     source (paper Eq. S1, smoothed over constants.ADDED_MASS_SOURCE_TIME), so the fluid loses the momentum
-    flux C_a/s P_kin,zx that the added mass carries and the plain P_zx closes the balance. (With the drag-only
-    source the balance needed P_con,zx + (1 + C_a/s) P_kin,zx and fell short by C_a/s P_kin,zx, 3-4 % of Theta,
-    with the plain P_zx: this test failed then.) Tolerance: 2 % of Theta (issue 3) plus 3 standard errors of
+    flux C_a/s P_kin,zx that the added mass carries and the plain P_zx closes the balance (measured on this
+    run: 0.998, 0.988, 0.990 at z_r + 0.4, 0.9, 1.4 d; with the drag-only source 0.983, 0.971, 0.980, which
+    needed P_con,zx + (1 + C_a/s) P_kin,zx; the drag-only run still meets this tolerance from z_r + 1 d, so
+    test_added_mass_reaction_is_in_the_fluid_source is the one that fails without it). Tolerance: 2 % of
+    Theta (issue 3) plus 3 standard errors of
     the 4-block spread (the collisional contact stress near the bed surface is noisy: 1-2 % with 1600
     samples, measured), checked from z_r + 1 d (where phi < 0.5): within one grain diameter of z_r the fluid
     stress (drag shared by sphere-slice volumes) and the particle stress (centre deltas) differ by
