@@ -12,7 +12,14 @@ Checks:
   the inertia term -eps dP_kin/dz;
 - the paper's Eq. (2), 1/2 Q* = D^c* + D^d*, within 5 %, from the every-step sums of the time series;
 - the supplement relations at z_r: P_zz(z_r) ~ M g~ and -P_zx(z_r) = tau - tau_f(z_r) (Eq. S19a, S19b), the
-  latter within 10 % of tau (the fluid's source is deposited over grain volumes, the stress uses centres).
+  latter within 10 % of tau (the fluid's source is deposited over grain volumes, the stress uses centres);
+- numbers of one realisation that physics fixes only in distribution (the size of the added-mass term, how far
+  the snapshot and on-the-fly z_r rules fall apart) against a stored seed ensemble of this very scene
+  (data/real_run_ensemble.json, regenerated deliberately by data/make_real_run_ensemble.py, which records the
+  commit, command and CPU): a Student-t prediction interval for one new realisation at 99.8 %, so a correct
+  code fails by chance about once in 500 runs per check, on any machine. The same commit and seed give
+  another realisation on another CPU (ARCHITECTURE.md, "Reproducibility across machines"), so no check here
+  may put one realisation's number near a bound.
 
 Snapshot statistics (why the balances no longer use the snapshots): the contact terms (P^con, D^c) sampled at
 snapshot instants are dominated by collisions (contact time 0.022), so their error falls only as 1/sqrt(number of
@@ -43,6 +50,48 @@ DURATION = 120.0  # [sqrt(d/g~)]
 SNAPSHOT_EVERY = 0.1  # [sqrt(d/g~)]
 T_START = 60.0  # [sqrt(d/g~)] analysis start (the 25 d slab is steady from ~40-65 at Theta = 0.2)
 N_BLOCKS = 10
+ENSEMBLE = Path(__file__).with_name("data") / "real_run_ensemble.json"
+PREDICTION_LEVEL = 0.998  # two-sided coverage of the ensemble's prediction interval for one new realisation
+
+
+def run_command(out: Path, bed_cache: Path, seed: int | None = None) -> list[str]:
+    """The ``demcouple run`` arguments of this module's scene (also data/make_real_run_ensemble.py's)."""
+    cmd = ["run", "examples/fluvial.toml", "--out", str(out), "--quiet",
+           "--set", f"domain.length={LENGTH:g}", "--set", f"physics.Theta={THETA:g}",
+           "--set", f"run.duration={DURATION:g}", "--set", f"run.snapshot_interval={SNAPSHOT_EVERY:g}",
+           "--set", "run.vtk_interval=0", "--set", f"run.bed_cache={bed_cache}"]
+    return cmd + (["--set", f"run.seed={seed}"] if seed is not None else [])
+
+
+def realisation_metrics(run, start: int, res) -> dict:
+    """The numbers of one realisation that the ensemble stores (window from snapshot ``start``): the added-mass
+    term eps max|P_kin_zx| and the identity max|load_am_x + eps P_kin_zx| (both / max|P_zx| above the glued
+    layer), the worst residual of the balance in its inertia form, and the two z_r rules with their M*."""
+    fly = onthefly_profiles(run.onthefly_rows(), float(run.snapshot_t[start]))
+    eps = run.added_mass_ratio
+    keep = fly.z >= glued_layer_top(run.radius, run.fixed)
+    scale = np.abs(fly.P[keep, 2, 0]).max()
+    missing = eps * fly.P_kin[keep, 2, 0]
+    _, r_am, _, _ = _balance(run, start, "added_mass_inertia", glued_layer_top(run.radius, run.fixed))
+    return {"added_mass_term": float(np.abs(missing).max() / scale),
+            "added_mass_identity": float(np.abs(fly.load_am[keep, 0] + missing).max() / scale),
+            "inertia_form_residual": float(np.nanmax(np.abs(r_am[:, 0]))),
+            "z_r": res.z_r, "z_r_snapshots": res.z_r_snapshots, "M_star": res.M_star,
+            "M_star_snapshots": res.M_star_snapshots, "Q_star": res.Q_star,
+            "z_r_rule_difference": res.z_r - res.z_r_snapshots,
+            "M_star_rule_ratio": res.M_star_snapshots / res.M_star}
+
+
+def ensemble_band(name: str) -> tuple[float, float, dict]:
+    """(low, high, ensemble) of the stored seed ensemble's prediction interval for one new realisation of
+    ``name``: mean +- t_(n-1) sigma sqrt(1 + 1/n) at ``PREDICTION_LEVEL`` (sigma: the spread over seeds)."""
+    from scipy.stats import t as student_t
+
+    ens = json.loads(ENSEMBLE.read_text())
+    x = np.array([seed[name] for seed in ens["seeds"]], float)
+    n = x.size
+    half = student_t.ppf(0.5 + PREDICTION_LEVEL / 2, n - 1) * x.std(ddof=1) * math.sqrt(1.0 + 1.0 / n)
+    return float(x.mean() - half), float(x.mean() + half), ens
 
 
 @pytest.fixture(scope="module")
@@ -50,11 +99,7 @@ def real_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("real") / "run"
     beds = tmp_path_factory.getbasetemp().parent / "beds"  # shared by sessions of this user
     exe = Path(sys.executable).with_name("demcouple")
-    cmd = [str(exe), "run", str(ROOT / "examples/fluvial.toml"), "--out", str(out), "--quiet",
-           "--set", f"domain.length={LENGTH:g}", "--set", f"physics.Theta={THETA:g}",
-           "--set", f"run.duration={DURATION:g}", "--set", f"run.snapshot_interval={SNAPSHOT_EVERY:g}",
-           "--set", "run.vtk_interval=0", "--set", f"run.bed_cache={beds}"]
-    subprocess.run(cmd, check=True, cwd=ROOT)
+    subprocess.run([str(exe), *run_command(out, beds)], check=True, cwd=ROOT)
     run = read_run(out)
     start = int(np.searchsorted(run.snapshot_t, T_START))
     prof, res = analyze_run(run, start=start)
@@ -129,22 +174,40 @@ def test_momentum_balance_closes_with_the_window_momentum_change(real_run, comp)
 
 def test_added_mass_force_is_the_inertia_term(real_run):
     """-<sum m_a dv/dt> above z (load_am) equals eps P_kin (eps = C_a/s): a with the added-mass force and the plain
-    P, or a without it and P_con + (1 + eps) P_kin, are one balance; leaving the added mass out altogether misses
-    eps P_kin_zx, larger than the 3 % tolerance at the bed surface (measured: eps P_kin_zx up to 3.9 % of
-    max|P_zx|, the balance without it off by 4.7 %; |load_am_x + eps P_kin_zx| <= 0.2 %)."""
+    P, or a without it and P_con + (1 + eps) P_kin, are one balance (the identity: |load_am_x + eps P_kin_zx|
+    <= 1 % of max|P_zx|, measured <= 0.2 %). How large the term is, eps max|P_kin_zx| / max|P_zx|, is a
+    property of the realisation: 3.9 % here once, 3.00 % on an AMD EPYC at the same commit and seed (issue 10
+    item 25), so it is checked against the seed ensemble's prediction interval, and against the balance's own
+    resolution: the term is larger than the inertia form's worst residual, i.e. leaving the added mass out is
+    a visible error of the balance."""
     run, start, prof, res = real_run
-    fly = onthefly_profiles(run.onthefly_rows(), float(run.snapshot_t[start]))
-    eps = run.added_mass_ratio
-    assert eps == pytest.approx(0.5 / 2.65)
-    keep = fly.z >= glued_layer_top(run.radius, run.fixed)
-    scale = np.abs(fly.P[keep, 2, 0]).max()
-    missing = eps * fly.P_kin[keep, 2, 0]
-    print(f"eps max|P_kin_zx| = {np.abs(missing).max() / scale:.2%} of max|P_zx|; "
-          f"max|load_am_x + eps P_kin_zx| = {np.abs(fly.load_am[keep, 0] + missing).max() / scale:.2%}")
-    assert np.abs(fly.load_am[keep, 0] + missing).max() <= 0.01 * scale
-    assert np.abs(missing).max() > 0.03 * scale
-    _, r_am, _, _ = _balance(run, start, "added_mass_inertia", glued_layer_top(run.radius, run.fixed))
-    assert np.all(np.abs(r_am[:, 0]) <= 0.03)
+    assert run.added_mass_ratio == pytest.approx(0.5 / 2.65)
+    got = realisation_metrics(run, start, res)
+    lo, hi, ens = ensemble_band("added_mass_term")
+    print(f"eps max|P_kin_zx| = {got['added_mass_term']:.2%} of max|P_zx| (ensemble of {len(ens['seeds'])} seeds: "
+          f"{lo:.2%} .. {hi:.2%}); max|load_am_x + eps P_kin_zx| = {got['added_mass_identity']:.2%}; inertia "
+          f"form residual {got['inertia_form_residual']:.2%}")
+    assert got["added_mass_identity"] <= 0.01
+    assert lo <= got["added_mass_term"] <= hi
+    assert got["inertia_form_residual"] <= 0.03
+    assert got["added_mass_term"] > got["inertia_form_residual"]
+
+
+def test_z_r_rules_agree_within_the_ensemble_spread(real_run):
+    """The z_r rule on the on-the-fly rows (summary.json's and analyze's z_r, M* = int phi above it) and on the
+    snapshot profiles (``z_r_snapshots``, M from the grains centred above it) estimate one bed surface from two
+    samplings of one trajectory; their difference is a sampling error whose spread the seed ensemble gives
+    (one realisation on one machine had them 3.7 combined sigma apart: issue 10 item 25). Checked: z_r
+    difference and M* ratio inside the ensemble's prediction intervals, z_r inside the dense bed's top."""
+    run, start, prof, res = real_run
+    assert res.bed_surface_source == "profiles_onthefly" and res.z_r_onthefly == res.z_r
+    got = realisation_metrics(run, start, res)
+    for name in ("z_r_rule_difference", "M_star_rule_ratio"):
+        lo, hi, ens = ensemble_band(name)
+        print(f"{name} = {got[name]:.4g} (ensemble of {len(ens['seeds'])} seeds: {lo:.4g} .. {hi:.4g}); "
+              f"z_r = {res.z_r:.3f}, z_r_snapshots = {res.z_r_snapshots:.3f}, M* = {res.M_star:.4g}, "
+              f"M*_snapshots = {res.M_star_snapshots:.4g}")
+        assert lo <= got[name] <= hi, name
 
 
 def test_eq2_energy_balance(real_run):
