@@ -5,7 +5,7 @@ numbers, and commit the new JSON together with that change. The runs use the cod
 ``git archive`` into a scratch folder (never the working tree with other people's uncommitted edits), and the JSON
 records that commit, the command and the scene.
 
-    .venv/bin/python tests/reference/make_reference.py                 # HEAD, seeds 1..8 (~2 min per seed, serial)
+    .venv/bin/python tests/reference/make_reference.py                 # HEAD, seeds 1..16 (~1.5 min per seed, serial)
     .venv/bin/python tests/reference/make_reference.py --rev abc1234 --seeds 1 2 3 4 5 6 7 8
 
 Per seed: one ``demcouple run`` of ``SCENE`` (summary.json: Q*, M* with their block errors, steady, t_steady).
@@ -35,7 +35,7 @@ DEFAULT_OUT = Path(__file__).with_name("fluvial_small.json")
 BASE_SCENE = "examples/fluvial.toml"
 SCENE = {"domain.length": 20.0, "physics.Theta": 0.2, "run.duration": 80.0, "run.snapshot_interval": 0.0,
          "run.vtk_interval": 0.0}
-DEFAULT_SEEDS = list(range(1, 9))
+DEFAULT_SEEDS = list(range(1, 17))
 QUANTITIES = ("Q_star", "M_star")
 
 
