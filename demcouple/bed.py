@@ -5,8 +5,9 @@ the time step, the neighbour-list skin, the seed and the code that settles it, s
 exactly those (``bed_key``; the code enters as a hash of the sources of ``SETTLING_MODULES``) and reused for
 every (s, Ga, Theta) with the same bed. Settling runs in vacuum under g~ with an extra viscous damping (time
 constant ``SETTLE_DAMPING_TIME``) that speeds it up; it ends when the mean kinetic energy per mobile grain is
-below ``SETTLED_KE_BOUND`` m g~ d (then the grains are set to rest) and the bed has been damped for at least
-``SETTLE_MIN_TIME``. ``run.settle = false`` skips settling (and the cache): the run starts from the poured
+below ``SETTLED_KE_BOUND`` m g~ d and the bed has been damped for at least ``SETTLE_MIN_TIME``, and then
+the bed, restarted as a run starts (at rest, no tangential springs), passes an undamped test
+(``SETTLE_UNDAMPED_TIME`` without the extra damping, no grain tipping over: see the constants). ``run.settle = false`` skips settling (and the cache): the run starts from the poured
 lattice. A ``stop`` callback ends settling early (``SettlingInterrupted``); nothing is cached then.
 """
 from __future__ import annotations
@@ -35,6 +36,15 @@ SETTLED_KE_BOUND = 1e-6  # [m g~ d] mean kinetic energy per mobile grain at whic
 SETTLE_DAMPING_TIME = 0.5  # [sqrt(d/g~)] time constant of the extra viscous damping while settling
 SETTLE_MIN_TIME = 10.0  # [sqrt(d/g~)]
 SETTLE_MAX_TIME = 400.0  # [sqrt(d/g~)]
+# A damped bed can hold a grain on a perch by friction springs that a run, which starts from the positions alone
+# (at rest, springs zero), does not have: the grain tips over. So a damped bed at rest is then restarted as a run
+# starts (velocities and springs zero) and left SETTLE_UNDAMPED_TIME without the extra damping; it counts as settled when the mean kinetic energy stays below SETTLED_UNDAMPED_KE_BOUND after the first
+# SETTLE_ELASTIC_TIME (the elastic relaxation of the contact network, 2-7e-5 at t < 0.2 on good beds, measured),
+# otherwise damped settling resumes. Measured on the 20 d test slab: beds that passed only the damped test tipped a
+# grain at t = 5-9 of a Theta = 0 run (mean KE 4e-4-1.5e-3 per grain); good beds stay below 1e-6 after t = 1.
+SETTLE_UNDAMPED_TIME = 10.0  # [sqrt(d/g~)]
+SETTLE_ELASTIC_TIME = 1.0  # [sqrt(d/g~)]
+SETTLED_UNDAMPED_KE_BOUND = 1e-5  # [m g~ d]
 BED_FORMAT = "demcouple-bed-2"
 # every demcouple module that settling runs (what ``import demcouple.bed`` loads; tests/test_bed.py checks it)
 SETTLING_MODULES = ("demcouple", "demcouple._jit", "demcouple.state", "demcouple.bed", "demcouple.bed_lattice",
@@ -214,7 +224,8 @@ def settle(scene, rng: np.random.Generator, progress=None, stop: Callable[[], st
     contacts = ContactParameters(scene.stiffness, scene.stiffness * nm.tangential_stiffness_ratio, ph.restitution,
                                  ph.friction)
     dt = scene.dt
-    system = DEMSystem(state, contacts, dt, np.array([0.0, 0.0, -1.0]), nm.skin)
+    gravity = np.array([0.0, 0.0, -1.0])
+    system = DEMSystem(state, contacts, dt, gravity, nm.skin)
     damping = math.exp(-dt / SETTLE_DAMPING_TIME)
     mobile = state.fixed == 0
     mass_gd = state.mass[mobile]  # m g~ d in internal units
@@ -222,10 +233,14 @@ def settle(scene, rng: np.random.Generator, progress=None, stop: Callable[[], st
     max_steps = int(SETTLE_MAX_TIME / dt)
     ke = math.inf
     step = 0
+    undamped_from = -1  # step at which the current undamped test began (-1: damped settling)
+    undamped_max = 0.0  # largest mean KE of the undamped test after SETTLE_ELASTIC_TIME
+    settled = False
     while step < max_steps:
         system.step()
-        state.velocity *= damping
-        state.omega *= damping
+        if undamped_from < 0:
+            state.velocity *= damping
+            state.omega *= damping
         step += 1
         if step % check_every == 0:
             v2 = np.sum(state.velocity[mobile] ** 2, axis=1)
@@ -235,11 +250,28 @@ def settle(scene, rng: np.random.Generator, progress=None, stop: Callable[[], st
             reason = stop() if stop is not None else None
             if reason:
                 raise SettlingInterrupted(reason, step * dt)
-            if step * dt >= SETTLE_MIN_TIME and ke < SETTLED_KE_BOUND:
+            if undamped_from < 0:
+                if step * dt >= SETTLE_MIN_TIME and ke < SETTLED_KE_BOUND:
+                    # a run starts from the positions alone, at rest and without tangential springs (the
+                    # friction that held a grain is rebuilt from zero): test exactly that state
+                    state.velocity[:] = 0.0
+                    state.omega[:] = 0.0
+                    system = DEMSystem(state, contacts, dt, gravity, nm.skin)
+                    tested_position = state.position.copy()  # what the bed is, if this test passes
+                    undamped_from, undamped_max = step, 0.0
+                continue
+            t_undamped = (step - undamped_from) * dt
+            if t_undamped >= SETTLE_ELASTIC_TIME:
+                undamped_max = max(undamped_max, ke)
+            if undamped_max >= SETTLED_UNDAMPED_KE_BOUND:  # a grain tipped over: settle it, test again
+                undamped_from = -1
+            elif t_undamped >= SETTLE_UNDAMPED_TIME - 0.5 * dt and ke < SETTLED_KE_BOUND:
+                settled = True
                 break
-    if ke >= SETTLED_KE_BOUND:
+    if not settled:
         log.warning("bed did not settle within %.0f time units (mean KE %.2e m g d)", SETTLE_MAX_TIME, ke)
-    return Bed(state.position.copy(), state.radius.copy(), state.fixed.copy(), ke)
+    position = tested_position if settled else state.position.copy()
+    return Bed(position, state.radius.copy(), state.fixed.copy(), ke)
 
 
 def _cache_file(scene) -> Path:

@@ -129,3 +129,33 @@ def test_settle_false_starts_from_the_poured_lattice(make_scene, tmp_path):
     assert gap.min() > 0.0  # the lattice spacing exceeds the largest diameter: no contacts
     settled = settle(scene, np.random.default_rng(scene.run.seed))
     assert settled.top < bed.top - 1.0  # settling would have compacted it
+
+
+@pytest.mark.parametrize("seed", [1, 4, 6])
+def test_settled_bed_stays_at_rest_when_a_run_starts_from_it(make_scene, seed):
+    """A run starts from the settled positions alone, at rest and without tangential springs. Restarted so, in
+    vacuum and without the settling damping, the bed must stay at rest: after the elastic relaxation of the
+    contact network (SETTLE_ELASTIC_TIME) the mean kinetic energy per mobile grain stays below
+    SETTLED_UNDAMPED_KE_BOUND for 10 time units (no grain tips off a perch that only the lost friction springs
+    held). Failed before the undamped test in ``settle``: seeds 1 and 4 tipped a grain at t = 5-9 (mean KE
+    3.7e-4 and 1.5e-3 per grain), and a Theta = 0 run of them crept (tests/test_simulation.py)."""
+    from demcouple.dem.system import ContactParameters, DEMSystem
+    from demcouple.state import Box, ParticleState
+
+    scene = make_scene(run={"seed": seed})
+    bed = settle(scene, np.random.default_rng(seed))
+    dm, ph, nm = scene.domain, scene.physics, scene.numerics
+    state = ParticleState.from_arrays(bed.position.copy(), bed.radius.copy(), bed.fixed.copy(),
+                                      Box(dm.length, dm.periodic_width, dm.height))
+    contacts = ContactParameters(scene.stiffness, scene.stiffness * nm.tangential_stiffness_ratio, ph.restitution,
+                                 ph.friction)
+    system = DEMSystem(state, contacts, scene.dt, np.array([0.0, 0.0, -1.0]), nm.skin)
+    mobile = state.fixed == 0
+    every = int(round(0.25 / scene.dt))
+    worst = 0.0
+    for step in range(1, int(round(10.0 / scene.dt)) + 1):
+        system.step()
+        if step % every == 0 and step * scene.dt >= bed_module.SETTLE_ELASTIC_TIME:
+            v2 = np.sum(state.velocity[mobile] ** 2, axis=1)
+            worst = max(worst, float(np.mean(0.5 * v2)))  # per unit mass: [g~ d] = [m g~ d] per grain / m
+    assert worst < bed_module.SETTLED_UNDAMPED_KE_BOUND, worst
