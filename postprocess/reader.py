@@ -14,6 +14,8 @@ from typing import Any, Iterator
 import h5py
 import numpy as np
 
+from demcouple.io.hdf5 import complete_snapshot_count
+
 __all__ = ["RunData", "Snapshot", "read_run", "scene_parameters", "find_key"]
 
 
@@ -241,7 +243,7 @@ def read_run(run_dir: str | Path) -> RunData:
         mass = p["mass"][...].astype(float)
         fixed = p["fixed"][...].astype(bool) if "fixed" in p else np.zeros(radius.size, bool)
         ts = {k: f["timeseries"][k][...] for k in f["timeseries"]} if "timeseries" in f else {}
-        snap_t = f["snapshots/t"][...] if "snapshots/t" in f else np.zeros(0)
+        snap_t = f["snapshots/t"][:complete_snapshot_count(f)] if "snapshots/t" in f else np.zeros(0)
         ff_desc = _as_str(f["snapshots/fluid_force"].attrs.get("description", "")) if "snapshots/fluid_force" in f else ""
         fluid = {k: f["fluid"][k][...] for k in f["fluid"]} if "fluid" in f else {}
     return RunData(path=run_dir, radius=radius, mass=mass, fixed=fixed, timeseries=ts, summary=summary,
@@ -255,7 +257,7 @@ def _as_str(v: Any) -> str:
 def _iter_snapshots(h5: Path, start: int, stop: int | None, stride: int) -> Iterator[Snapshot]:
     with h5py.File(h5, "r") as f:
         s = f["snapshots"]
-        n = s["t"].shape[0]
+        n = complete_snapshot_count(f)
         has_contacts = "contacts" in f and "contact_start" in s
         for k in range(start, n if stop is None else min(stop, n), stride):
             n_particles = s["position"].shape[1]

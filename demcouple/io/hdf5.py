@@ -377,6 +377,25 @@ def rebuild(path, counts: dict) -> None:
             tmp.unlink()
 
 
+def complete_snapshot_count(file) -> int:
+    """Snapshots that every dataset of ``/snapshots`` and ``/contacts`` holds whole.
+
+    A process killed between the appends of one snapshot (SIGKILL, power loss) can leave the datasets with
+    different lengths on disk: HDF5 writes the new extents of the datasets back in its own order, not in the
+    order of the appends (measured: ``/snapshots/t`` one longer than ``position`` after a SIGKILL). Readers count
+    only the complete ones; a resume truncates to the checkpoint's counts anyway."""
+    if "snapshots" not in file:
+        return 0
+    sn = file["snapshots"]
+    n = min(sn[name].shape[0] for name in ("t", "contact_start", "contact_count", *SNAPSHOT_VECTORS) if name in sn)
+    if "contacts" in file and "contact_start" in sn and n > 0:
+        c = file["contacts"]
+        n_contacts = min(c[name].shape[0] for name in ("pair_i", "pair_j", "force", "branch"))
+        while n > 0 and int(sn["contact_start"][n - 1]) + int(sn["contact_count"][n - 1]) > n_contacts:
+            n -= 1
+    return int(n)
+
+
 class RunFileReader:
     """Read-only access to run.h5 (works while a run is writing it, and after a crash)."""
 
@@ -404,12 +423,13 @@ class RunFileReader:
         return json.loads(self.file.attrs["scene_json"])
 
     def timeseries(self) -> dict[str, np.ndarray]:
-        n = self.file["timeseries/t"].shape[0]
-        return {name: self.file["timeseries"][name][:n] for name in TIMESERIES}
+        g = self.file["timeseries"]
+        n = min(g[name].shape[0] for name in TIMESERIES)  # the complete rows (see complete_snapshot_count)
+        return {name: g[name][:n] for name in TIMESERIES}
 
     @property
     def n_snapshots(self) -> int:
-        return int(self.file["snapshots/t"].shape[0])
+        return complete_snapshot_count(self.file)
 
     def snapshot(self, k: int) -> dict[str, np.ndarray]:
         sn, c = self.file["snapshots"], self.file["contacts"]

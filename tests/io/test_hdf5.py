@@ -281,3 +281,31 @@ def test_profile_group_on_resume(tmp_path):
     w = _profile_writer(path, counts={k: v for k, v in counts.items() if k != "profiles"})
     assert w.counts()["profiles"] == 0
     w.close()
+
+
+@pytest.mark.parametrize("short", ["position", "contact_count", "contacts/force", "timeseries/Q"])
+def test_a_snapshot_or_row_cut_by_a_kill_is_not_counted(tmp_path, short):
+    """A SIGKILL between the appends of one snapshot can leave the datasets with different lengths on disk (HDF5
+    writes the extents back in its own order: seen as /snapshots/t one longer than position after a SIGKILL in
+    tests/io/test_checkpoint.py). The reader counts only the snapshots (and time-series rows) that every dataset
+    holds whole, and reads each of them. Failed before: n_snapshots = len(t), snapshot(k) raised IndexError."""
+    path = tmp_path / "run.h5"
+    w = _writer(path)
+    snaps, _ = _fill(w, n_rows=30, n_snap=3)
+    w.close()
+    with h5py.File(path, "r+") as f:  # the file as a kill during the third snapshot / last row can leave it
+        if short == "timeseries/Q":
+            f["timeseries/Q"].resize(29, axis=0)
+        elif short.startswith("contacts/"):
+            ds = f[short]
+            ds.resize(ds.shape[0] - 1, axis=0)  # the last snapshot's contacts are not all there
+        else:
+            f["snapshots/" + short].resize(2, axis=0)
+    with RunFileReader(path) as r:
+        ts = r.timeseries()
+        assert {v.shape[0] for v in ts.values()} == {29 if short == "timeseries/Q" else 30}
+        n = r.n_snapshots
+        assert n == (3 if short == "timeseries/Q" else 2)
+        last = r.snapshot(n - 1)
+        np.testing.assert_array_equal(last["position"], snaps[n - 1]["position"])
+        np.testing.assert_array_equal(last["contact_force"], snaps[n - 1]["contact_force"])
