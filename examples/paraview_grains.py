@@ -20,6 +20,7 @@ seconds for 10^4 grains.
 import argparse
 import os
 import shutil
+import subprocess
 import sys
 
 # Inputs
@@ -40,7 +41,14 @@ if not os.environ.get("DISPLAY") and not os.environ.get("DEMCOUPLE_UNDER_XVFB"):
     if xvfb is None or pvpython is None:
         sys.exit("paraview_grains: no DISPLAY and no xvfb-run; install xvfb or run with a display")
     os.environ["DEMCOUPLE_UNDER_XVFB"] = "1"
-    os.execv(xvfb, [xvfb, "-a", "-s", "-screen 0 1920x1080x24", pvpython, *sys.argv])
+    # xvfb-run can hand over a display that does not accept the connection yet ("bad X server connection", VTK
+    # aborts: exit 134; seen once in four CI runs of the test): start a fresh server, up to three times
+    for attempt in range(1, 4):
+        code = subprocess.call([xvfb, "-a", "-s", "-screen 0 1920x1080x24", pvpython, *sys.argv])
+        if code != 134:
+            break
+        print(f"paraview_grains: the virtual X server refused the connection (try {attempt} of 3)", file=sys.stderr)
+    sys.exit(code)
 
 from paraview import simple as pv  # noqa: E402  (after the display check: importing needs no X, rendering does)
 
