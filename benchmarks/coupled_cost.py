@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 from demcouple.bed import prepare_bed
-from demcouple.config import load_scene
+from demcouple.scene import load_scene
 from demcouple.simulation import Simulation, make_state
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -31,7 +31,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from demcouple.config import scene_from_dict
+from demcouple.scene import scene_from_dict
 from demcouple.coupling.backends import BuiltinFluid
 from demcouple.fluid.grid import make_grid, refine
 

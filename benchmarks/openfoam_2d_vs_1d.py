@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from demcouple.bed import prepare_bed  # noqa: E402
-from demcouple.config import load_scene  # noqa: E402
+from demcouple.scene import load_scene  # noqa: E402
 from demcouple.coupling.averaging import deposit_to_columns  # noqa: E402
 from demcouple.coupling.backends import BuiltinFluid, _scene_grid  # noqa: E402
 from demcouple.coupling.openfoam import OpenFOAMFluid, resample_faces  # noqa: E402

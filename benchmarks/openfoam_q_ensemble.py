@@ -26,9 +26,9 @@ def realisation(backend, k, duration, bed_cache):
     from test_openfoam import COUPLED_SCENE, STEADY_FROM
 
     from demcouple.bed import prepare_bed
-    from demcouple.config import scene_from_dict
+    from demcouple.scene import scene_from_dict
     from demcouple.simulation import Simulation, make_state
-    from demcouple.statistics import block_average
+    from demcouple.diagnostics.steady_averages import block_average
 
     d = copy.deepcopy(COUPLED_SCENE)
     d["fluid"]["backend"] = backend

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import demcouple.simulation as simulation_module
 from demcouple.bed import prepare_bed
-from demcouple.config import load_scene
+from demcouple.scene import load_scene
 from demcouple.simulation import Simulation, make_state
 
 ROOT = Path(__file__).resolve().parents[1]

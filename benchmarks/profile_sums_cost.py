@@ -1,4 +1,4 @@
-"""Cost of one on-the-fly profile sample (demcouple/profile_sums.py) against a DEM + coupling step, split into
+"""Cost of one on-the-fly profile sample (demcouple/diagnostics/box_profiles.py) against a DEM + coupling step, split into
 contacts, sphere slices and grain sums; with ``--compare`` also the sampling error of the momentum balance:
 the same trajectory run with run.profile_every = 1, 5, 20 (the sums do not change the trajectory) and the x and
 z residuals of the steady box balance compared with the every-step ones.
@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from demcouple.bed import prepare_bed
-from demcouple.config import load_scene
-from demcouple.profile_sums import ProfileSums, accumulate_profile_sums, profile_edges
+from demcouple.scene import load_scene
+from demcouple.diagnostics.box_profiles import ProfileSums, accumulate_profile_sums, profile_edges
 from demcouple.simulation import Simulation, make_state
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -3,7 +3,7 @@
 Runs short aeolian scenes (examples/aeolian.toml with --set) under a top wall far above any grain, reads the
 highest grain top z + r of every snapshot (every 0.1 time units: near the apex of a hop z changes by
 g~ (0.05)^2/2 ~ 1e-3 d between snapshots) and prints it against the ballistic scale u*^2/g~ and the automatic
-height of ``demcouple.config.auto_domain_height``. Cost: a few minutes per scene on one core.
+height of ``demcouple.scene.auto_domain_height``. Cost: a few minutes per scene on one core.
 
     .venv/bin/python benchmarks/top_wall_height.py --out /tmp/top_height            # the default scenes
     .venv/bin/python benchmarks/top_wall_height.py --cases 30:0.087 5:0.05 --duration 40
@@ -49,7 +49,7 @@ def run_case(folder: Path, s, ga, theta, seed, duration, height, bed_cache, sett
            "--set", "run.fluid_output_interval=0", "--set", f"run.bed_cache={bed_cache}",
            "--set", f"run.settle={'true' if settle else 'false'}", "--set", f"domain.length={length}"]
     if softer != 1.0:
-        from demcouple.config import load_scene
+        from demcouple.scene import load_scene
 
         scene = load_scene(ROOT / "examples" / "aeolian.toml", [f"physics.s={s}", f"physics.Ga={ga}",
                                                                 f"physics.Theta={theta}"])
@@ -87,7 +87,7 @@ def main(argv=None) -> int:
     cases = [tuple(float(v) for v in c.split(":")) for c in args.cases]
     bed_cache = args.out / "beds"
     try:
-        from demcouple.config import auto_domain_height, load_scene
+        from demcouple.scene import auto_domain_height, load_scene
     except ImportError:  # the code before the automatic height
         auto_domain_height = load_scene = None
     rows = []

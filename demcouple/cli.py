@@ -142,7 +142,7 @@ def _prepare_run_dir(out: Path, force: bool) -> str | None:
 
 
 def cmd_run(args) -> int:
-    from demcouple.config import SceneError, load_scene
+    from demcouple.scene import SceneError, load_scene
 
     resume = args.resume is not None
     if resume:
@@ -329,7 +329,7 @@ def _print_summary(summary: dict, out: Path) -> None:
 
 
 def cmd_check(args) -> int:
-    from demcouple.config import SceneError, load_scene
+    from demcouple.scene import SceneError, load_scene
 
     try:
         scene = load_scene(args.scene, args.set)

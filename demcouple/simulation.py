@@ -11,19 +11,19 @@ import numpy as np
 from demcouple import __version__
 from demcouple.coupling.averaging import (deposit_to_cells, deposit_to_columns, interpolate_velocity,
                                           interpolate_velocity_xz)
-from demcouple.bed_surface import DECORRELATION_TIME, ROW_FIELDS, bed_surface_from_rows  # noqa: F401
+from demcouple.diagnostics.bed_surface import DECORRELATION_TIME, ROW_FIELDS, bed_surface_from_rows  # noqa: F401
 from demcouple.coupling.backends import FluidProfile, make_fluid_backend
 from demcouple.coupling.fluid_forces import apply_drag
 from demcouple.constants import ADDED_MASS_SOURCE_TIME
-from demcouple.diagnostics import added_mass_force, symmetric_power_sums
+from demcouple.diagnostics.dissipation import added_mass_force, symmetric_power_sums
 from demcouple.dem.system import ContactParameters, DEMSystem
 from demcouple.io.hdf5 import TIMESERIES, RunFileWriter
 from demcouple.io.summary import NULL_REASONS, write_summary_json
-from demcouple.diagnostics import energy_balance_residual
-from demcouple.profile_sums import ProfileSums
+from demcouple.diagnostics.dissipation import energy_balance_residual
+from demcouple.diagnostics.box_profiles import ProfileSums
 from demcouple.schedules import TimeInterval, WallTimeInterval
 from demcouple.state import Box, ParticleState
-from demcouple.statistics import detect_steady_state, hold_steady_state, mean_with_error, relative_error_reached
+from demcouple.diagnostics.steady_averages import detect_steady_state, hold_steady_state, mean_with_error, relative_error_reached
 
 log = logging.getLogger(__name__)
 
@@ -92,7 +92,7 @@ class Simulation:
         self.coupling_interval = int(scene.fluid.coupling_interval)
         n = state.n
         self.fluid_force = np.zeros((n, 3))
-        # for the every-step dissipation sums of Eq. (2) (diagnostics.py): added mass C_a rho_f V per grain
+        # for the every-step dissipation sums of Eq. (2) (diagnostics/dissipation.py): added mass C_a rho_f V per grain
         self.added_mass = np.where(state.fixed == 0, state.mass * scene.added_mass_ratio, 0.0)
         self.velocity_before = np.zeros((n, 3))
         self.dissipation_sums = [0.0, 0.0, 0]  # sum D^c Delta, sum D^d Delta, steps since the last sample
@@ -413,8 +413,8 @@ class Simulation:
                     3. contact forces at the new positions (predicted end-of-step velocities)
                     4. v += dt/2 a; omega += dt/2 T/I
                     5. drag: implicit relaxation toward u(z_i); deposit phi, f_x, B shares on the fluid cells
-                    6. every-step sums of D^c, D^d (diagnostics.py); every run.profile_every steps the box
-                       profiles of the momentum balance (profile_sums.py, plug-in ProfileSums)
+                    6. every-step sums of D^c, D^d (diagnostics/dissipation.py); every run.profile_every steps the box
+                       profiles of the momentum balance (diagnostics/box_profiles.py, plug-in ProfileSums)
                 step += 1; t = step dt
                 outputs due: time series sample, HDF5 snapshot, fluid profile, profile row, VTK frame,
                              steady-state test
@@ -511,7 +511,7 @@ class Simulation:
         for key, name in (("Q_star", "Q_star"), ("M_star", "M_star"), ("D_c_star", "D_c_star"),
                           ("D_d_star", "D_d_star")):
             x = np.asarray(self.series[name])[sel]
-            ba = mean_with_error(x)  # statistics.py: the one estimator of the summary and postprocess
+            ba = mean_with_error(x)  # diagnostics/steady_averages.py: the one estimator of the summary and postprocess
             n = int(np.count_nonzero(np.isfinite(x)))
             out[key], out[key + "_err"] = float(ba.mean), float(ba.std_error)
             # item 23: whether the blocking found a plateau, and the window's effective number of samples
@@ -572,7 +572,7 @@ class Simulation:
 
     def _bed_surface_from_profiles(self, out: dict, t_from: float) -> None:
         """Replace the provisional M* of ``out`` by the paper's: M* = ∫_{z_r}^top φ dz with z_r the maximum of
-        P_zz d<v_x>/dz (bed_surface.py) of the on-the-fly profiles (profile_sums.py) averaged over the rows from
+        P_zz d<v_x>/dz (diagnostics/bed_surface.py) of the on-the-fly profiles (diagnostics/box_profiles.py) averaged over the rows from
         ``t_from``; M*(t) per row gives the block error. Keeps ``M_star_provisional``. No-op without rows."""
         rows = self.writer.profile_rows(ROW_FIELDS) if self.writer is not None else None
         if rows is None:

@@ -1,4 +1,4 @@
-"""Profiles summed during the run (run.h5 ``/profiles_onthefly``, written by demcouple/profile_sums.py).
+"""Profiles summed during the run (run.h5 ``/profiles_onthefly``, written by demcouple/diagnostics/box_profiles.py).
 
 Owns: ``OnTheFlyProfiles``, ``onthefly_profiles``, ``onthefly_blocks``, ``momentum_balance_forms``. NumPy only;
 reads the rows that ``reader.RunData.onthefly_rows`` returns, imports no simulation code.
@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from demcouple.bed_surface import DECORRELATION_TIME, rows_in_window, surface_boxes  # the one z_r rule
+from demcouple.diagnostics.bed_surface import DECORRELATION_TIME, rows_in_window, surface_boxes  # the one z_r rule
 
 __all__ = ["OnTheFlyProfiles", "onthefly_profiles", "onthefly_blocks", "momentum_balance_forms", "select_rows",
            "merged_for_zr", "DECORRELATION_TIME"]
@@ -162,11 +162,11 @@ def merged_for_zr(prof: OnTheFlyProfiles, decorrelation_time: float = DECORRELAT
     """The on-the-fly profiles on boxes merged in rarefied regions as the snapshot profiles are
     (``profiles.make_edges`` "merge": phi < 0.1 boxes joined until they hold 100 grain samples), with the grain
     samples counted as independent every ``decorrelation_time`` (the snapshot interval that rule was chosen for):
-    ``demcouple.bed_surface.surface_boxes`` of the profile's moments. ``demcouple.bed_surface.bed_surface_from_rows``
+    ``demcouple.diagnostics.bed_surface.surface_boxes`` of the profile's moments. ``demcouple.diagnostics.bed_surface.bed_surface_from_rows``
     (summary.json's and ``analyze``'s z_r) applies the same function to the raw row means. On the run's 0.05 d boxes the dilute layer of a
     saltation run holds ~0.03 grains per box and <v_x> is noisy box to box.
 
-    Returns (z, dz, phi, vx, P_zz, occupied), arrays on the merged boxes, for ``demcouple.bed_surface``.
+    Returns (z, dz, phi, vx, P_zz, occupied), arrays on the merged boxes, for ``demcouple.diagnostics.bed_surface``.
     Densities are dz-weighted means of the box densities; <v_x> and the kinetic stress are formed from the merged
     moments (P_zz = P_con_zz + rho_p phi <v_z v_z> - rho_p phi <v_z>^2).
     """

@@ -13,9 +13,9 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from demcouple.bed_surface import ZR_WINDOW, reference_height
-from demcouple.diagnostics import energy_balance_residual, eq2_power_input
-from demcouple.statistics import mean_with_error
+from demcouple.diagnostics.bed_surface import ZR_WINDOW, reference_height
+from demcouple.diagnostics.dissipation import energy_balance_residual, eq2_power_input
+from demcouple.diagnostics.steady_averages import mean_with_error
 
 from .profiles import BinningRule, Profiles, ProfileAccumulator, make_edges
 
@@ -49,7 +49,7 @@ class TransportResult:
     ``D_c_down_star_zc`` and ``h_c`` (z_c = z_r + offset is a height); ``D_c_star_split`` = D^c-up*(0), the
     integral of the split's profile (equals ``D_c_star`` up to sampling: every ``every``-th step against every
     step). ``bed_surface_source``: "profiles_onthefly" when rows cover the window: then z_r, M, ``M_star`` and
-    its error are ``demcouple.bed_surface.bed_surface_from_rows`` of those rows (M* = int phi above z_r), the
+    its error are ``demcouple.diagnostics.bed_surface.bed_surface_from_rows`` of those rows (M* = int phi above z_r), the
     function summary.json's z_r and M* come from, so the two agree by construction on the same window, and
     every number at z_r (mu_b, P_zz_zr, tau_f_zr, z_c) uses that z_r; ``vx_star`` = Q*/M* with the errors
     combined in quadrature; ``z_r_onthefly`` = that z_r (nan without rows). Else "snapshots": z_r from the
@@ -108,7 +108,7 @@ class TransportResult:
 
 
 def block_sem(x: np.ndarray, n_blocks: int | None = None) -> float:
-    """Standard error of the mean of a correlated series: ``demcouple.statistics.mean_with_error``, the estimator
+    """Standard error of the mean of a correlated series: ``demcouple.diagnostics.steady_averages.mean_with_error``, the estimator
     of summary.json (blocking grown to its plateau; NaN for fewer than 2 finite samples). ``n_blocks`` is kept
     for callers and ignored: a fixed number of blocks gave errors too small when the blocks were shorter than
     the correlation time (issue 10 item 23)."""
@@ -116,7 +116,7 @@ def block_sem(x: np.ndarray, n_blocks: int | None = None) -> float:
 
 
 def bed_elevation(prof: Profiles, window: float = ZR_WINDOW) -> float:
-    """z_r: the height of the maximum of P_zz d<v_x>/dz (rule: ``demcouple.bed_surface.reference_height``) [d]."""
+    """z_r: the height of the maximum of P_zz d<v_x>/dz (rule: ``demcouple.diagnostics.bed_surface.reference_height``) [d]."""
     return reference_height(prof.z, prof.dz, prof.phi, prof.vel[:, 0], prof.P[:, 2, 2], prof.count > 0, window)
 
 
@@ -255,7 +255,7 @@ def analyze_samples(samples: Callable[[], Iterable], mass, radius, area: float, 
     vx = Q / M if M > 0 else float("nan")
     # error of vx = Q/M: delta method, the standard error of the mean of (Q(t) - vx M(t)) / M
     vx_err = block_sem((Q_t - vx * M_t) / M) if M > 0 and n_s >= 2 else float("nan")
-    half = eq2_power_input(Q_t, slope_deg)  # paper Eq. (2), the formula of summary.json (diagnostics.py)
+    half = eq2_power_input(Q_t, slope_deg)  # paper Eq. (2), the formula of summary.json (diagnostics/dissipation.py)
     res_t = half - Dc_t - Dd_t
     half_mean = half.mean()
     residual = energy_balance_residual(Q, Dc, Dd, slope_deg)
@@ -309,7 +309,7 @@ def analyze_run_split(run, start: int | None = None, stop: int | None = None, st
     item to ``scaling.fit_scaling`` and ``plots.fig2``."""
     import dataclasses
 
-    from demcouple.bed_surface import bed_surface_from_rows
+    from demcouple.diagnostics.bed_surface import bed_surface_from_rows
 
     first = run.steady_start() if start is None else start
 
@@ -401,7 +401,7 @@ def every_step_energy_balance(ts: dict, t_from: float, t_to: float, s: float, sl
     if np.count_nonzero(sel) < 2:
         return None
     dc, dd, q = dc[sel], dd[sel], q[sel]
-    half = eq2_power_input(q, slope_deg)  # paper Eq. (2), the formula of summary.json (diagnostics.py)
+    half = eq2_power_input(q, slope_deg)  # paper Eq. (2), the formula of summary.json (diagnostics/dissipation.py)
     res_t = half - dc - dd
     half_mean = float(half.mean())
     ok = half_mean != 0

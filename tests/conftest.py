@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from demcouple.config import scene_from_dict
+from demcouple.scene import scene_from_dict
 
 
 def _merge(base: dict, extra: dict) -> dict:

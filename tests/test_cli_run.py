@@ -13,7 +13,7 @@ import h5py
 import pytest
 
 import demcouple
-from demcouple.config import load_scene
+from demcouple.scene import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "examples" / "fluvial.toml"
@@ -196,7 +196,7 @@ def test_run_leaving_the_model_is_exit_3_with_its_reason(options, tmp_path):
 
 
 def test_failure_before_the_run_folder_exists_names_a_traceback_file(tmp_path):
-    r = cli_with_failure("demcouple.config:load_scene", "run", SCENE, "--out", tmp_path / "run", "--quiet")
+    r = cli_with_failure("demcouple.scene:load_scene", "run", SCENE, "--out", tmp_path / "run", "--quiet")
     assert r.returncode == 1, (r.returncode, r.stderr)
     line = one_error_line(r)
     assert line.startswith("demcouple: error: 'demcouple run' failed (RuntimeError: injected failure"), line

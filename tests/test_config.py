@@ -1,4 +1,4 @@
-"""Scene loading, validation, overrides and the TOML round trip (demcouple/config.py)."""
+"""Scene loading, validation, overrides and the TOML round trip (demcouple/scene/__init__.py)."""
 import dataclasses
 import json
 import math
@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from demcouple import constants as C
-from demcouple.config import (Domain, Fluid, Material, Numerics, OpenFOAMOptions, Physics, RunControl, Scene,
+from demcouple.scene import (Domain, Fluid, Material, Numerics, OpenFOAMOptions, Physics, RunControl, Scene,
                               SceneError, apply_overrides, load_scene, scene_from_dict)
 from demcouple.dem import timestep
 
@@ -363,7 +363,7 @@ def test_the_slab_width_bound_keeps_phi_below_one(polydispersity):
     the cell at their centres is pi d_max/(4 W) (up to the O(dz^2) cell average), 1 at the lower bound."""
     import numpy as np
 
-    from demcouple.config import quasi2d_width_range
+    from demcouple.scene import quasi2d_width_range
     from demcouple.coupling.averaging import deposit_to_cells
 
     lo, hi = quasi2d_width_range(polydispersity)

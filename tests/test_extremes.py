@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 
 from demcouple.bed import prepare_bed
-from demcouple.config import SceneError, scene_from_dict
+from demcouple.scene import SceneError, scene_from_dict
 from demcouple.coupling.backends import FluidSolverError
 from demcouple.simulation import Simulation, SimulationError, make_state
 

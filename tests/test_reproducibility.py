@@ -38,7 +38,7 @@ BED = """
 import sys
 import numpy as np
 from demcouple.bed import prepare_bed
-from demcouple.config import scene_from_dict
+from demcouple.scene import scene_from_dict
 scene = scene_from_dict({"physics": {"s": 2.65, "Ga": 50.0, "Theta": 0.2},
                          "domain": {"dims": "quasi2d", "length": 10.0, "bed_layers": 3.0, "height": 20.0},
                          "run": {"bed_cache": sys.argv[2], "seed": 7}})

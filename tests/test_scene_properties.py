@@ -11,7 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from demcouple.config import SceneError, scene_from_dict
+from demcouple.scene import SceneError, scene_from_dict
 
 BASE = {"physics": {"s": 2.65, "Ga": 50.0, "Theta": 0.2}}
 

@@ -225,10 +225,10 @@ def test_transport_rate_increases_with_theta(make_scene, tmp_path):
 @pytest.mark.physics
 def test_steady_energy_balance_eq2(steady_run):
     """Paper Eq. (2): 1/2 Q* = D^c* + D^d* in steady transport (slope 0), with D^c, D^d summed at every DEM step
-    (demcouple/diagnostics.py; the fluid force includes the added-mass force so m dv/dt = F^c + m g + F^d).
+    (demcouple/diagnostics/dissipation.py; the fluid force includes the added-mass force so m dv/dt = F^c + m g + F^d).
     The balance is exact for the time average up to the boundary term d/dt <sum m v_x v_z>/2, which vanishes in
     a steady state. Tolerance: 5 % of 1/2 Q* (issue 4); measured on this scene -0.7 +- 1.6 % (block error)."""
-    from demcouple.statistics import block_average
+    from demcouple.diagnostics.steady_averages import block_average
 
     ts = steady_run.timeseries
     sel = (ts["t"] >= SPIN_UP) & np.isfinite(ts["D_c_star"])

@@ -12,7 +12,7 @@ import pytest
 
 from demcouple import constants as C
 from demcouple.bed import prepare_bed
-from demcouple.config import SceneError, auto_domain_height, ballistic_top_height, load_scene, scene_from_dict
+from demcouple.scene import SceneError, auto_domain_height, ballistic_top_height, load_scene, scene_from_dict
 from demcouple.dem.integrators import kick_drift
 from demcouple.simulation import Simulation, make_state
 

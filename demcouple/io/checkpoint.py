@@ -5,7 +5,7 @@ spins, forces and torques (the next half kick uses them), the tangential springs
 (independent of the neighbour list, which is rebuilt on restore: the force gather sums partners in index order,
 so the rebuild time changes no bit), the wall springs, the fluid profile and the backend's warm-start state,
 the clock, the schedules, the in-memory time series, the output counts of run.h5 and the partial interval of the
-on-the-fly profile sums (profile_sums.py; they run across coupling boundaries). The previous checkpoint is
+on-the-fly profile sums (diagnostics/box_profiles.py; they run across coupling boundaries). The previous checkpoint is
 kept as ``checkpoint.prev.npz`` and used if the newest one is unreadable.
 """
 from __future__ import annotations

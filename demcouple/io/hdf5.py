@@ -56,7 +56,7 @@ SNAPSHOT_VECTORS = {
                                     "on, (1 + 0.5/s) m dv/dt = contact_force + m g + fluid_force"),
 }
 PROFILE_GROUP = "profiles_onthefly"
-PROFILE_FIELDS = {  # name -> (units, description); demcouple/profile_sums.py has the equations
+PROFILE_FIELDS = {  # name -> (units, description); demcouple/diagnostics/box_profiles.py has the equations
     "count": ("-", "grain centres in the box (mean per sample)"),
     "phi": ("-", "volume fraction, centre delta: sum V / (area dz) (supplement Eq. S6)"),
     "phi_slice": ("-", "volume fraction from the exact sphere-slice volumes inside the box"),
@@ -284,7 +284,7 @@ def _create_profiles(f, profiles: dict) -> None:
     nb = edges.size - 1
     g = f.create_group(PROFILE_GROUP)
     g.attrs["description"] = ("interval means of box profiles summed every 'every' DEM steps "
-                              "(demcouple/profile_sums.py: equations; docs/postprocess.md: the momentum balance)")
+                              "(demcouple/diagnostics/box_profiles.py: equations; docs/postprocess.md: the momentum balance)")
     for key, value in profiles.get("attrs", {}).items():
         g.attrs[key] = value
     e = g.create_dataset("edges", data=edges)

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from demcouple.config import scene_from_dict
+from demcouple.scene import scene_from_dict
 from demcouple.coupling.drag_laws import drag_beta, terminal_velocity
 from demcouple.coupling.fluid_forces import apply_drag
 from demcouple.dem.system import ContactParameters, DEMSystem

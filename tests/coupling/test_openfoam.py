@@ -199,7 +199,7 @@ def _coupled(backend, run_dir, bed_cache, duration=None):
     import time
 
     from demcouple.bed import prepare_bed
-    from demcouple.config import scene_from_dict
+    from demcouple.scene import scene_from_dict
     from demcouple.simulation import Simulation, make_state
 
     d = copy.deepcopy(COUPLED_SCENE)

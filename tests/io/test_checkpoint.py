@@ -277,7 +277,7 @@ def test_resume_refuses_physics_overrides_and_missing_checkpoints(half, tmp_path
 # ----------------------------------------------------------------------------------------- in process
 def _simulation(run, arrays):
     from demcouple.bed import Bed
-    from demcouple.config import load_scene
+    from demcouple.scene import load_scene
     from demcouple.simulation import Simulation, make_state
 
     scene = load_scene(run / "scene.resolved.toml")

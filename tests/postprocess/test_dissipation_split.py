@@ -11,7 +11,7 @@ import h5py
 import numpy as np
 import pytest
 
-from demcouple.bed_surface import bed_surface_from_rows
+from demcouple.diagnostics.bed_surface import bed_surface_from_rows
 from postprocess.cli import analyze_main
 from postprocess.onthefly import onthefly_profiles
 from postprocess.reader import read_run
@@ -31,7 +31,7 @@ EDGES = np.concatenate([[0.0], 0.025 + 0.05 * np.arange(1, 240)])
 def test_split_integrates_to_Dc_and_counts_grains_above_z():
     """D^c-up(e_k) = (1/Delta) sum over grains with z^i >= e_k of F^ci_(x v_z), D^c-up + D^c-down = D^c at every
     height, D^c-up(0) = D^c, D^c-down(0) = 0 and D^c-up(top) = 0, with the box densities built as
-    profile_sums.py builds them (grain centres in the box, per unit volume)."""
+    diagnostics/box_profiles.py builds them (grain centres in the box, per unit volume)."""
     rng = np.random.default_rng(20)
     area, n = 30.0, 400
     z = rng.uniform(0.0, EDGES[-1], n)

@@ -7,7 +7,7 @@ rows of /profiles_onthefly, i.e. ~10^4 sampled DEM steps at the default run.prof
 Checks:
 - the local momentum balance dP_zi/dz = rho_p phi <a_i> (integrated from the top: P_zi(z) = -int_z rho_p phi
   <a_i>, both as box averages) within 3 % of max|P_zi| in every box above the glued layer, for i = z and x, from
-  the profiles summed during the run (demcouple/profile_sums.py); the same balance closed with the change of the
+  the profiles summed during the run (demcouple/diagnostics/box_profiles.py); the same balance closed with the change of the
   momentum above each box over the window (the exact finite-window form) to 1 %; the added-mass force in a is
   the inertia term -eps dP_kin/dz;
 - the paper's Eq. (2), 1/2 Q* = D^c* + D^d*, within 5 %, from the every-step sums of the time series;

@@ -27,7 +27,7 @@ def main():
     from test_openfoam import COUPLED_SCENE
 
     from demcouple.bed import prepare_bed
-    from demcouple.config import scene_from_dict
+    from demcouple.scene import scene_from_dict
     from demcouple.simulation import Simulation, make_state
 
     d = copy.deepcopy(COUPLED_SCENE)

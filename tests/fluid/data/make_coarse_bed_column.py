@@ -28,7 +28,7 @@ def main():
     from conftest import SMALL_SCENE, _merge
 
     from demcouple.bed import prepare_bed
-    from demcouple.config import scene_from_dict
+    from demcouple.scene import scene_from_dict
     from demcouple.coupling.backends import FluidSolverError
     from demcouple.fluid.mixing_length import MixingLengthColumn
     from demcouple.simulation import Simulation, make_state

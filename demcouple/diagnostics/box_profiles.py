@@ -25,7 +25,7 @@ written value is the mean over the n samples of an output interval, < . >):
         forces on i), so the contact identity below holds down to z = 0.
   f_<c>          = < sum_{i in k} m_i a_ic > / (Delta dz_k)                non-contact force density rho_p phi <a_c>
         mobile grains: m_i a_i = m_i g + F^d_i - m_a,i (v_i - v_i^-)/dt, F^d the drag, m_a = C_a rho_f V_i (0 when
-        added mass is off), v^- the velocity before the step: with the added-mass force as in diagnostics.py the
+        added mass is off), v^- the velocity before the step: with the added-mass force as in diagnostics/dissipation.py the
         step is m_i (v_i - v_i^-)/dt = Fbar^c_i + m_i a_i exactly (Fbar^c: mean of the contact forces at the two
         ends of the step); glued grains: a_i = -F^c_i/m_i (they do not move: the glue holds them)
   f_am_<c>       = the added-mass part alone, -< sum_{i in k} m_a,i (v_ic - v_ic^-)/dt > / (Delta dz_k)
@@ -56,7 +56,7 @@ import numpy as np
 
 from demcouple._jit import jit
 from demcouple.coupling.averaging import find_cell
-from demcouple.diagnostics import added_mass_force, symmetric_power
+from demcouple.diagnostics.dissipation import added_mass_force, symmetric_power
 from demcouple.dem.periodic import minimum_image
 from demcouple.fluid.grid import make_grid
 from demcouple.schedules import TimeInterval

@@ -1,4 +1,4 @@
-"""On-the-fly box profiles (demcouple/profile_sums.py): the kernel against a NumPy oracle written from the
+"""On-the-fly box profiles (demcouple/diagnostics/box_profiles.py): the kernel against a NumPy oracle written from the
 equations of the module docstring, the contact identity of the momentum balance, a settled column whose contact
 stress carries the weight of the grains above, exact sphere-slice volumes, and the plug-in inside a run
 (rows, sample counts, the box sums of the contact power against the every-step D^c of the time series)."""
@@ -11,7 +11,7 @@ import pytest
 
 from demcouple.fluid.grid import make_grid
 from demcouple.coupling.averaging import find_cell
-from demcouple.profile_sums import N_SUMS, ProfileSums, accumulate_profile_sums, interval_means
+from demcouple.diagnostics.box_profiles import N_SUMS, ProfileSums, accumulate_profile_sums, interval_means
 
 LENGTH = 5.0  # [d] x period of the random configurations
 AREA = LENGTH  # quasi-2D: area = length * 1 d

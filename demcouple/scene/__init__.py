@@ -594,7 +594,7 @@ class RunControl(_Section):
     settle: bool = True  # prepare and cache a settled bed
     bed_cache: str = ""  # "" = ~/.cache/demcouple/beds
     max_wall_time: float = 0.0  # [s wall clock], 0 = no limit
-    profile_every: int = 5  # [DEM steps] between samples of /profiles_onthefly (profile_sums.py), 0 = off
+    profile_every: int = 5  # [DEM steps] between samples of /profiles_onthefly (diagnostics/box_profiles.py), 0 = off
     profile_interval: float = 1.0  # [sqrt(d/g~)] rows of /profiles_onthefly (interval means), 0 = off
     profile_dz: float = 0.05  # [d] box height from the bottom wall to the bed estimate + profile_fine_height
     profile_fine_height: float = 5.0  # [d] above domain.bed_height_estimate kept at profile_dz

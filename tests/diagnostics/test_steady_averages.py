@@ -1,4 +1,4 @@
-"""Block averaging and steady-state detection against closed forms (demcouple/statistics.py)."""
+"""Block averaging and steady-state detection against closed forms (demcouple/diagnostics/steady_averages.py)."""
 import io
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from demcouple.progress import ProgressBar
-from demcouple.statistics import (SteadyState, block_average, detect_steady_state, hold_steady_state,
+from demcouple.diagnostics.steady_averages import (SteadyState, block_average, detect_steady_state, hold_steady_state,
                                   mean_with_error, relative_error_reached)
 
 
@@ -124,7 +124,7 @@ def test_mean_with_error_edges():
 
 
 def test_one_estimator_for_summary_and_postprocess():
-    """summary.json (simulation.py, bed_surface.py) and `demcouple analyze` (postprocess.transport.block_sem) give
+    """summary.json (simulation.py, diagnostics/bed_surface.py) and `demcouple analyze` (postprocess.transport.block_sem) give
     the same error for the same series (before: postprocess used 10 fixed blocks, 0.128 here against 0.139)."""
     from postprocess.transport import block_sem
 

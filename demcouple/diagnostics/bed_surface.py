@@ -1,5 +1,5 @@
 """The bed surface z_r and the transported load M above it, from box profiles (paper, supplement "Bed surface
-elevation"). Shared by the simulation's summary (profiles summed during the run, profile_sums.py) and by
+elevation"). Shared by the simulation's summary (profiles summed during the run, diagnostics/box_profiles.py) and by
 ``postprocess`` (profiles from snapshots or from run.h5), so both use one rule.
 
 ``bed_surface_from_rows`` is the whole rule on the rows of ``/profiles_onthefly`` (select the rows of a window,
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from demcouple.statistics import mean_with_error
+from demcouple.diagnostics.steady_averages import mean_with_error
 
 ZR_WINDOW = 0.25  # [d] half-width of the local line fit that gives d<v_x>/dz for z_r
 PHI_DENSE = 0.1  # boxes with phi below this are rarefied and get merged (as postprocess.profiles.BinningRule)

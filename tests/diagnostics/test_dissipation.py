@@ -1,4 +1,4 @@
-"""The Eq. (2) balance of diagnostics.py: the one formula of summary.json and postprocess."""
+"""The Eq. (2) balance of diagnostics/dissipation.py: the one formula of summary.json and postprocess."""
 from __future__ import annotations
 
 import math
@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from demcouple.diagnostics import energy_balance_residual, eq2_power_input
+from demcouple.diagnostics.dissipation import energy_balance_residual, eq2_power_input
 
 
 @pytest.mark.parametrize("slope_deg", [0.0, 10.0, -25.0])

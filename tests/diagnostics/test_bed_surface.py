@@ -1,11 +1,11 @@
-"""z_r and M* (demcouple/bed_surface.py): closed forms, and the simulation's summary against `postprocess`."""
+"""z_r and M* (demcouple/diagnostics/bed_surface.py): closed forms, and the simulation's summary against `postprocess`."""
 import json
 import math
 
 import numpy as np
 import pytest
 
-from demcouple.bed_surface import load_above, reference_height
+from demcouple.diagnostics.bed_surface import load_above, reference_height
 
 
 def test_reference_height_finds_the_maximum_of_pzz_dvx_dz():
@@ -59,7 +59,7 @@ def test_summary_M_star_and_z_r_are_those_of_analyze(tmp_path):
     cmd = [sys.executable, "-m", "demcouple", "run", "examples/fluvial.toml", "--out", str(run), "--quiet",
            "--set", "domain.length=20", "--set", "run.duration=24", "--set", f"run.bed_cache={tmp_path / 'beds'}",
            "--set", "run.vtk_interval=0", "--set", "run.snapshot_interval=0.5"]
-    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    root = __import__("pathlib").Path(__file__).resolve().parents[2]
     done = subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     summary = json.loads((run / "summary.json").read_text())
@@ -75,7 +75,7 @@ def test_summary_M_star_and_z_r_are_those_of_analyze(tmp_path):
 def test_merge_rarefied_matches_the_postprocess_binning_rule():
     """Binned counts merged by ``merge_rarefied`` give the edges postprocess's "merge" rule builds from the
     particle heights themselves (postprocess.profiles.make_edges), for a bed + exponential saltation layer."""
-    from demcouple.bed_surface import merge_rarefied, merged_means
+    from demcouple.diagnostics.bed_surface import merge_rarefied, merged_means
     from postprocess.profiles import BinningRule, make_edges
 
     rng = np.random.default_rng(5)
