@@ -186,6 +186,55 @@ def test_openfoam_options():
     expect_error(with_(fluid={"openfoam": {"closure": "kepsilon"}}), "fluid.openfoam.closure")
 
 
+def test_openfoam_picard_keys_default_and_are_set_by_the_scene():
+    opts = scene_from_dict(with_()).fluid.openfoam
+    assert (opts.picard_max, opts.picard_tolerance, opts.predictor) == (30, 1e-7, "newton")
+    opts = scene_from_dict(apply_overrides(with_(), ["fluid.openfoam.picard_max=5",
+                                                     "fluid.openfoam.picard_tolerance=1e-5",
+                                                     'fluid.openfoam.predictor="picard"'])).fluid.openfoam
+    assert (opts.picard_max, opts.picard_tolerance, opts.predictor) == (5, 1e-5, "picard")
+    assert isinstance(opts.picard_max, int) and isinstance(opts.picard_tolerance, float)
+
+
+@pytest.mark.parametrize("key,value,fragment", [
+    ("picard_max", 0, ">= 1"), ("picard_max", -3, ">= 1"), ("picard_max", 2.5, "an integer"),
+    ("picard_max", "many", "an integer"), ("picard_tolerance", 0.0, "> 0"), ("picard_tolerance", -1e-7, "> 0"),
+    ("picard_tolerance", "tight", "a number"), ("predictor", "euler", '"newton" | "picard"'),
+    ("predictor", "Newton", 'did you mean "newton"'), ("predictor", 1, "must be a string"),
+])
+def test_openfoam_picard_keys_bad_values_name_the_key_and_range(key, value, fragment):
+    expect_error(with_(fluid={"openfoam": {key: value}}), f"fluid.openfoam.{key}", fragment)
+
+
+def test_resolved_scene_without_the_picard_keys_loads_with_defaults(tmp_path):
+    """A scene.resolved.toml written before picard_max, picard_tolerance and predictor were keys (an old run
+    folder, --resume) still loads, with the defaults."""
+    scene = scene_from_dict(with_(fluid={"backend": "openfoam"}))
+    text = scene.to_toml()
+    old = "\n".join(line for line in text.splitlines()
+                    if not line.startswith(("picard_max =", "picard_tolerance =", "predictor =")))
+    assert old != text and "picard" not in old
+    path = tmp_path / "scene.resolved.toml"
+    path.write_text(old)
+    assert load_scene(path) == scene
+
+
+@pytest.mark.parametrize("fluid,digest", [
+    ({}, "6c85c5ea6a3081218baad647702f99c5b8943168a10d506474e6f72b5b2eeda2"),
+    ({"backend": "openfoam"}, "f685d8652c6a4b4142ed10a063e5a5a94a9915fe3dd4cbcc8328bcd6f713a896"),
+])
+def test_checkpoint_fingerprint_of_a_scene_is_what_it_was_before_the_picard_keys(fluid, digest):
+    """--resume of an old run folder: its checkpoint holds the scene fingerprint computed before
+    fluid.openfoam.picard_max, picard_tolerance and predictor existed (digests made with the scene module of
+    16b7c87); the same scene, now with the keys at their defaults, must give the same fingerprint, and a
+    non-default value a different one."""
+    from demcouple.io.checkpoint import scene_fingerprint
+
+    assert scene_fingerprint(scene_from_dict(with_(fluid=fluid))) == digest
+    other = scene_from_dict(with_(fluid={**fluid, "openfoam": {"picard_max": 5}}))
+    assert scene_fingerprint(other) != digest
+
+
 # --- material ---------------------------------------------------------------------------------------------
 def test_material_and_physics_both_given():
     d = with_(material={"preset": "earth_air", "diameter": 2.5e-4, "u_star": 0.4})

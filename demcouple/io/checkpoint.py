@@ -21,6 +21,7 @@ import numpy as np
 
 from demcouple.coupling.backends import FluidProfile
 from demcouple.io.hdf5 import TIMESERIES
+from demcouple.scene import without_later_defaults
 
 log = logging.getLogger(__name__)
 
@@ -35,7 +36,7 @@ class CheckpointError(RuntimeError):
 
 def scene_fingerprint(scene) -> str:
     """Hash of everything that defines the trajectory (all sections except [run], which may be extended)."""
-    d = scene.to_dict()
+    d = without_later_defaults(scene.to_dict())  # keys added since at their old value: old checkpoints match
     d.pop("run", None)
     d.pop("resolved", None)
     d["seed"] = scene.run.seed

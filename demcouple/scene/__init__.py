@@ -67,6 +67,8 @@ __all__ = [
     "BED_PACKING_FRACTION_3D",
     "DEFAULT_SKIN",
     "DEFAULT_BED_CACHE",
+    "LATER_KEYS",
+    "without_later_defaults",
 ]
 
 # Scene defaults that are not model constants (so they live here rather than in constants.py).
@@ -650,6 +652,9 @@ class OpenFOAMOptions(_Section):
     closure: str = "duran"  # "duran" | "smagorinsky"
     max_iterations: int = 6000  # SIMPLE iterations per run (2000 left ~2 % tau unbalanced in a real 2D bed)
     residual: float = 1e-7
+    picard_max: int = 30  # Picard iterations (OpenFOAM runs) per fluid solve, at most
+    picard_tolerance: float = 1e-7  # [u*] the Picard loop stops when max|du| < picard_tolerance u*
+    predictor: str = "newton"  # "newton" (start from the built-in Newton column) | "picard"
     keep_time_dirs: bool = False
     closure_filter: int = 0  # dims = 2: columns the closure averages over (0 = all: the x-mean; 1 = per column)
     bed_profile: str = ""  # "" = flat | "bump" (dims = 2)
@@ -666,6 +671,11 @@ class OpenFOAMOptions(_Section):
         _range(k("max_iterations"), self.max_iterations, 1, meaning="the iteration limit")
         _range(k("residual"), self.residual, 0.0, 1.0, lo_open=True, hi_open=True,
                meaning="the residual target")
+        _range(k("picard_max"), self.picard_max, 1, meaning="the Picard iteration limit per fluid solve",
+               fix="default 30")
+        _range(k("picard_tolerance"), self.picard_tolerance, 0.0, lo_open=True,
+               meaning="the Picard stopping tolerance [u*]", fix="default 1e-7")
+        _choice(k("predictor"), self.predictor, ["newton", "picard"], meaning="the Picard start")
         _range(k("closure_filter"), self.closure_filter, 0, meaning="the closure filter width in columns")
         _choice(k("bed_profile"), self.bed_profile, ["", "bump"], meaning='the bed profile ("" = flat)')
         if self.bed_profile and self.dims != 2:
@@ -811,6 +821,29 @@ _SECTIONS: dict[str, type] = {
     "material": Material,
 }
 _IGNORED_SECTIONS = ("resolved",)  # written by to_dict/to_toml for provenance, recomputed on load
+
+# Keys added after run folders were written, with the value every older run used (issue 11: the Picard
+# options of the OpenFOAM backend). ``without_later_defaults`` drops them from a ``to_dict`` where they hold
+# that value, so that what identifies a trajectory (io.checkpoint.scene_fingerprint) of an old run folder is
+# unchanged and ``--resume`` of it still matches its checkpoint.
+LATER_KEYS: dict[tuple[str, ...], Any] = {
+    ("fluid", "openfoam", "picard_max"): 30,
+    ("fluid", "openfoam", "picard_tolerance"): 1e-7,
+    ("fluid", "openfoam", "predictor"): "newton",
+}
+
+
+def without_later_defaults(d: Mapping[str, Any]) -> dict[str, Any]:
+    """A deep copy of a scene dict (``Scene.to_dict``) without the ``LATER_KEYS`` that hold their old value."""
+    out = copy.deepcopy(dict(d))
+    for path, old in LATER_KEYS.items():
+        node = out
+        for part in path[:-1]:
+            node = node.get(part) if isinstance(node, Mapping) else None
+        if isinstance(node, dict) and path[-1] in node and node[path[-1]] == old \
+                and type(node[path[-1]]) is type(old):
+            del node[path[-1]]
+    return out
 
 
 def _close(a: float, b: float) -> bool:
