@@ -105,8 +105,8 @@ def bed_key(scene) -> dict:
 
 def bump_shape(scene) -> tuple[float, float] | None:
     """(height, width) [d] of the scene's initial bump (``fluid.openfoam.bed_profile = "bump"``), else None."""
-    opts = getattr(scene.fluid, "openfoam", None)
-    if opts is None or getattr(opts, "bed_profile", "") != "bump" or opts.bump_height <= 0.0:
+    opts = scene.fluid.openfoam
+    if opts.bed_profile != "bump" or opts.bump_height <= 0.0:
         return None
     return float(opts.bump_height), float(opts.bump_width)
 

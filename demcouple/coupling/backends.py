@@ -1,42 +1,37 @@
-"""Fluid backends: the ``FluidBackend`` protocol, ``FluidProfile``, and the built-in mixing-length column.
+"""Fluid backends: the ``FluidBackend`` protocol and the built-in mixing-length column.
 
 The coupling hands a backend, per fluid cell and time-averaged over a coupling interval, the particle volume
 fraction φ [-], the streamwise drag force density f_x [ρp g~] and the drag coefficient density B
 [ρp sqrt(g~/d)] (ARCHITECTURE.md, "Fluid backend protocol"); the backend returns the steady profile.
 ``BuiltinFluid`` wraps ``demcouple.fluid.mixing_length.MixingLengthColumn`` (Eqs. S1–S3); ``OpenFOAMFluid``
-lives in ``demcouple.coupling.openfoam`` and is imported only when asked for.
+lives in ``demcouple.coupling.openfoam`` and is imported only when asked for. ``FluidProfile``,
+``ChannelProfile`` and ``FluidSolverError`` live in ``demcouple.fluid.profile`` (re-exported here).
 """
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from demcouple.fluid.grid import scene_grid
+from demcouple.fluid.mixing_length import MixingLengthColumn
+from demcouple.fluid.profile import ChannelProfile, FluidProfile, FluidSolverError  # noqa: F401 (re-exported)
+
 logger = logging.getLogger(__name__)
-
-
-class FluidSolverError(RuntimeError):
-    """The fluid column did not converge even with the strongest under-relaxation."""
-
-
-@dataclass
-class FluidProfile:
-    z: np.ndarray          # (n_cells + 1,) face heights [d], z[0] = 0
-    u: np.ndarray          # (n_cells + 1,) streamwise velocity at faces [sqrt(g~ d)]
-    l_m: np.ndarray        # (n_cells + 1,) mixing length at faces [d]
-    tau_f: np.ndarray      # (n_cells,) fluid shear stress at cell centres [rho_p g~ d]
-    phi: np.ndarray        # (n_cells,) the phi it was solved with
-    iterations: int        # nonlinear iterations used
-    residual: float        # final relative residual
 
 
 @runtime_checkable
 class FluidBackend(Protocol):
+    """What the simulation calls. A column backend has ``nx = 1`` and gets ``solve``; an x–z channel has
+    ``nx > 1`` and gets ``solve_2d`` with (nx, n_cells) arrays (ARCHITECTURE.md, "Fluid backend protocol")."""
+
     z_faces: np.ndarray    # (n_cells + 1,)
+    nx: int                # streamwise columns: 1 for a column
 
     def solve(self, phi, drag_force_density, drag_coefficient_density) -> FluidProfile: ...
+
+    def solve_2d(self, phi_xz, f_xz, B_xz) -> ChannelProfile: ...
 
     def close(self) -> None: ...
 
@@ -45,27 +40,7 @@ class FluidBackend(Protocol):
     def load_state_dict(self, d) -> None: ...
 
 
-def _scene_grid(scene) -> np.ndarray:
-    """Face heights of the scene's fluid grid [d].
-
-    The fine uniform layer reaches ``domain.bed_height_estimate + fluid.grid_fine_height`` (plus the bump
-    height of a ``bed_profile = "bump"`` scene); the column ends at
-    ``fluid.grid_top`` (or ``domain.height`` when grid_top is None or not positive).
-    """
-    from demcouple.fluid.grid import make_grid
-
-    fluid = scene.fluid
-    domain = scene.domain
-    z_top = getattr(fluid, "grid_top", None)
-    if z_top is None or z_top <= 0:
-        z_top = domain.height
-    bed = getattr(domain, "bed_height_estimate", 0.0) or 0.0
-    opts = getattr(fluid, "openfoam", None)
-    if opts is not None and getattr(opts, "bed_profile", "") == "bump":
-        bed += float(opts.bump_height)  # keep the crest inside the fine layer
-    z_fine_top = min(float(z_top), float(bed) + float(fluid.grid_fine_height))
-    return make_grid(float(z_top), dz_fine=float(fluid.grid_dz), z_fine_top=z_fine_top,
-                     stretch=float(fluid.grid_stretch))
+_scene_grid = scene_grid  # the old private name (tests, benchmarks)
 
 
 class BuiltinFluid:
@@ -75,15 +50,15 @@ class BuiltinFluid:
     ``scene.fluid``; ``BuiltinFluid.from_parameters(...)`` builds one without a Scene.
     """
 
-    def __init__(self, scene=None, *, _column=None):
-        from demcouple.fluid.mixing_length import MixingLengthColumn
+    nx = 1  # a column
 
+    def __init__(self, scene=None, *, _column=None):
         if _column is None:
             if scene is None:
                 raise TypeError("BuiltinFluid needs a Scene (or use BuiltinFluid.from_parameters)")
             physics, fluid = scene.physics, scene.fluid
             _column = MixingLengthColumn(
-                _scene_grid(scene), rho_f=float(physics.rho_f), nu=float(physics.nu), tau=float(physics.tau),
+                scene_grid(scene), rho_f=float(physics.rho_f), nu=float(physics.nu), tau=float(physics.tau),
                 kappa=float(fluid.kappa), R_c=float(fluid.R_c), tolerance=float(fluid.tolerance),
                 max_iterations=int(fluid.max_iterations))
         self.column = _column
@@ -96,8 +71,6 @@ class BuiltinFluid:
 
         column_options: kappa, R_c, tolerance, max_iterations, relaxations, phi_floor of MixingLengthColumn.
         """
-        from demcouple.fluid.mixing_length import MixingLengthColumn
-
         return cls(_column=MixingLengthColumn(faces, rho_f=rho_f, nu=nu, tau=tau, **column_options))
 
     @property
@@ -114,6 +87,12 @@ class BuiltinFluid:
         profile = self.column.solve(phi, drag_force_density, drag_coefficient_density)
         self.last_profile = profile
         return profile
+
+    def solve_2d(self, phi_xz, f_xz, B_xz) -> ChannelProfile:
+        """Not available: the built-in fluid is one column (nx = 1); an x–z channel needs
+        ``fluid.backend = "openfoam"`` with ``fluid.openfoam.dims = 2``."""
+        raise NotImplementedError("BuiltinFluid is a single column (nx = 1) and has no solve_2d; an x-z channel "
+                                  "needs fluid.backend = 'openfoam' with fluid.openfoam.dims = 2")
 
     def close(self) -> None:
         """Nothing to release (in-process solver)."""
@@ -134,7 +113,7 @@ class BuiltinFluid:
 
 def make_fluid_backend(scene, run_dir=None) -> FluidBackend | None:
     """The backend named by ``scene.fluid.backend``: "builtin", "none" (returns None) or "openfoam"."""
-    name = str(getattr(scene.fluid, "backend", "builtin")).lower()
+    name = str(scene.fluid.backend).lower()
     if name == "builtin":
         return BuiltinFluid(scene)
     if name == "none":

@@ -86,3 +86,24 @@ def refine(faces: np.ndarray, factor: int) -> np.ndarray:
     t = np.arange(factor) / factor
     out = (faces[:-1, None] + np.diff(faces)[:, None] * t[None, :]).ravel()
     return np.append(out, faces[-1])
+
+
+def scene_grid(scene) -> np.ndarray:
+    """Face heights of a scene's fluid grid [d] (the built-in column's; OpenFOAM resamples it to its n_cells).
+
+    The fine uniform layer reaches ``domain.bed_height_estimate + fluid.grid_fine_height`` (plus the bump
+    height of a ``bed_profile = "bump"`` scene); the column ends at
+    ``fluid.grid_top`` (or ``domain.height`` when grid_top is None or not positive).
+    """
+    fluid = scene.fluid
+    domain = scene.domain
+    z_top = fluid.grid_top
+    if z_top is None or z_top <= 0:
+        z_top = domain.height
+    bed = domain.bed_height_estimate
+    opts = fluid.openfoam
+    if opts.bed_profile == "bump":
+        bed += float(opts.bump_height)  # keep the crest inside the fine layer
+    z_fine_top = min(float(z_top), float(bed) + float(fluid.grid_fine_height))
+    return make_grid(float(z_top), dz_fine=float(fluid.grid_dz), z_fine_top=z_fine_top,
+                     stretch=float(fluid.grid_stretch))

@@ -49,7 +49,7 @@ import numpy as np
 
 from demcouple._jit import jit
 from demcouple.constants import KAPPA, MIXING_LENGTH_RC
-from demcouple.coupling.backends import FluidProfile, FluidSolverError
+from demcouple.fluid.profile import FluidProfile, FluidSolverError
 
 logger = logging.getLogger(__name__)
 
