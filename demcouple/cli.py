@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
-import shutil
 import signal
 import sys
 import tempfile
@@ -22,8 +20,6 @@ EXIT_FAILURE = 1
 EXIT_BAD_INPUT = 2
 EXIT_RUN_FAILED = 3
 EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}  # 128 + signal number, the shell's convention
-RUN_OUTPUTS = ("run.h5", "summary.json", "checkpoint.npz", "checkpoint.prev.npz", "scene.resolved.toml",
-               "run.log", "vtk", "CFD")
 
 
 def _error(message: str, status: int = EXIT_BAD_INPUT) -> int:
@@ -62,21 +58,16 @@ class _StderrFilter(logging.Filter):
 
 
 class _StopRequest:
-    """Signal handler: records the first SIGINT/SIGTERM and forwards it to the simulation once there is one."""
+    """Signal handler: records the first SIGINT/SIGTERM in an ``api.StopRequest`` (forwarded to the simulation once
+    there is one)."""
 
     def __init__(self):
-        self.reason: str | None = None
-        self.sim = None
+        from demcouple.api import StopRequest
+
+        self.request = StopRequest()
 
     def __call__(self, signum, frame) -> None:
-        self.reason = signal.Signals(signum).name
-        if self.sim is not None:
-            self.sim.stop_requested = self.reason
-
-    def attach(self, sim) -> None:
-        self.sim = sim
-        if self.reason:
-            sim.stop_requested = self.reason
+        self.request.request(signal.Signals(signum).name)
 
 
 def _setup_logging(run_dir: Path, quiet: bool) -> None:
@@ -92,53 +83,6 @@ def _setup_logging(run_dir: Path, quiet: bool) -> None:
     sh.setFormatter(logging.Formatter("%(message)s"))
     sh.addFilter(_StderrFilter())
     root.addHandler(sh)
-
-
-def _describe(scene, log) -> None:
-    ph, dm, nm = scene.physics, scene.domain, scene.numerics
-    from demcouple.dem.timestep import contact_time, smallest_pair_mass
-
-    log.info("scene: s = %g, Ga = %g, Theta = %g, slope = %g deg; %s domain %g x %g d, height %g d, %d grains",
-             ph.s, ph.Ga, ph.Theta, ph.slope_deg, dm.dims, dm.length, dm.width, dm.height, dm.n_particles_resolved)
-    if scene.height_auto:
-        from demcouple.constants import AUTO_HEIGHT_MIN_HEADROOM
-
-        log.info("domain.height = %g d (auto: the ballistic bound %.0f d of u* = %.3g, at least the bed estimate "
-                 "+ %g d; docs/scene_reference.md)", dm.height, scene.top_wall_bound, ph.u_star,
-                 AUTO_HEIGHT_MIN_HEADROOM)
-    elif scene.height_warning():
-        log.warning("%s", scene.height_warning())
-    if scene.material is not None:
-        for line in scene.material_summary().splitlines():
-            log.info("material: %s", line)
-    t_c = contact_time(scene.stiffness, ph.restitution, smallest_pair_mass(ph.polydispersity))
-    why = (f"auto: {nm.dt_fraction:g} x the binary contact time {t_c:.4g} of the smallest pair"
-           if nm.dt == "auto" else "numerics.dt")
-    log.info("dt = %.4g sqrt(d/g~) (%s; stability limit %.4g)", scene.dt, why, scene.stability_limit)
-    from demcouple.constants import DEFAULT_STIFFNESS
-
-    if nm.stiffness == "auto" and scene.stiffness > DEFAULT_STIFFNESS:
-        log.info("stiffness k_n = %.4g rho_p g~ d^2 (auto: raised from the model_notes value %.4g so that impacts "
-                 "at 2 u* overlap < 4 %% d)", scene.stiffness, DEFAULT_STIFFNESS)
-    else:
-        log.info("stiffness k_n = %.4g rho_p g~ d^2", scene.stiffness)
-    log.info("units: d, rho_p, g~ = (1 - 1/s) g; rho_f = %.4g, nu = %.4g, u* = %.4g sqrt(g~ d)",
-             ph.rho_f, ph.nu, ph.u_star)
-
-
-def _prepare_run_dir(out: Path, force: bool) -> str | None:
-    if out.exists() and any((out / name).exists() for name in RUN_OUTPUTS):
-        if not force:
-            return (f"{out} already holds a run; continue it with 'demcouple run --resume {out}' or overwrite it "
-                    f"with --force")
-        for name in RUN_OUTPUTS:
-            p = out / name
-            if p.is_dir():
-                shutil.rmtree(p)
-            elif p.exists():
-                p.unlink()
-    out.mkdir(parents=True, exist_ok=True)
-    return None
 
 
 def cmd_run(args) -> int:
@@ -167,139 +111,53 @@ def cmd_run(args) -> int:
         return _error(str(exc))
     except FileNotFoundError:
         return _error(f"{scene_path}: no such scene file")
-    try:
-        if not resume:
-            problem = _prepare_run_dir(out, args.force)
-            if problem:
-                return _error(problem)
-            (out / "scene.resolved.toml").write_text(scene.to_toml())
-        _setup_logging(out, args.quiet)
-    except OSError as exc:  # not a folder, not writable, disk full
-        return _error(f"--out {out}: cannot write the run folder ({exc.strerror or exc}); choose another folder")
-    log = logging.getLogger("demcouple")
-    return _run(scene, out, resume, args, log)
+    return _run(scene, out, resume, args)
 
 
-def _run(scene, out: Path, resume: bool, args, log) -> int:
-    """Settle (or restore), build, run; every exit path says why on stderr (module docstring: exit status)."""
+def _run(scene, out: Path, resume: bool, args) -> int:
+    """``api.run`` with the signals caught; every exit path says why on stderr (module docstring: exit status)."""
+    from demcouple.api import RunFolderError, RunInterrupted
+    from demcouple.api import run as api_run
+
     stop = _StopRequest()
     old = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    stage = ["loading the kernels"]  # what is being done, for the one-line message of an unexpected failure
+    stage = ["preparing the run folder"]  # what is being done, for the one-line message of an unexpected failure
+    log = logging.getLogger("demcouple")
     try:
-        return _run_stages(scene, out, resume, args, log, stop, stage)
+        summary = api_run(scene, out, resume=resume, progress=not args.quiet, force=args.force, stop=stop.request,
+                          on_folder=lambda folder: _setup_logging(folder, args.quiet), stage=stage)
+    except RunFolderError as exc:
+        return _error(str(exc) if exc.exists else f"--out {exc}")
+    except RunInterrupted as exc:
+        if exc.settling:
+            log.warning("%s; nothing was cached and the run has not started (nothing to resume): start it again "
+                        "with --force", exc)
+        else:
+            log.warning("interrupted by %s at t = %.3f; checkpoint written: resume with 'demcouple run --resume %s'",
+                        exc.reason, exc.time, out)
+        return EXIT_SIGNAL[exc.reason]
     except Exception as exc:
-        return _internal_error(exc, stage[0])
+        return _run_failure(exc, stage[0], log)
     finally:
         for sig, handler in old.items():
             signal.signal(sig, handler)
-
-
-def _run_stages(scene, out: Path, resume: bool, args, log, stop: _StopRequest, stage: list) -> int:
-    if scene.numerics.threads != 1:  # must happen before the kernels are imported (demcouple._jit)
-        import os
-
-        import numba
-
-        threads = scene.numerics.threads or numba.config.NUMBA_NUM_THREADS
-        os.environ.setdefault("DEMCOUPLE_THREADS", str(threads))
-        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-
-    from demcouple.bed import SETTLE_MAX_TIME, SettlingInterrupted, prepare_bed
-    from demcouple.io.checkpoint import CheckpointError, load_checkpoint, restore, save_checkpoint
-    from demcouple.progress import ProgressBar
-    from demcouple.simulation import Simulation, SimulationError, make_state
-
-    stage[0] = "describing the scene"
-    _describe(scene, log)
-    meta = arrays = None
-    if resume:
-        stage[0] = "reading the checkpoint"
-        try:
-            meta, arrays, ck_path = load_checkpoint(out)
-        except CheckpointError as exc:
-            return _error(str(exc))
-        from demcouple.bed import Bed
-
-        bed = Bed(arrays["position"], arrays["radius"], arrays["fixed"], float("nan"))
-        log.info("resuming from %s at t = %.3f (step %d)", ck_path.name, meta["time"], meta["step"])
-    else:
-        stage[0] = "preparing the bed"
-        settle_bar = None if args.quiet else ProgressBar(SETTLE_MAX_TIME)
-
-        def report(t, ke):
-            if settle_bar is not None:
-                settle_bar.update(t, extra=f"settling bed, mean KE {ke:.1e} m g d")
-
-        log.info("preparing the bed (cache %s)", scene.run.bed_cache_path if scene.run.settle else "off")
-        try:
-            bed, cache, reused = prepare_bed(scene, progress=report, stop=lambda: stop.reason)
-        except SettlingInterrupted as exc:
-            if settle_bar is not None:
-                settle_bar.close()
-            log.warning("%s; nothing was cached and the run has not started (nothing to resume): start it again "
-                        "with --force", exc)
-            return EXIT_SIGNAL[exc.reason]
-        if settle_bar is not None:
-            settle_bar.close()
-        if scene.run.settle:
-            log.info("settled bed %s %s (mean KE per grain %.1e m g~ d, top at %.2f d)",
-                     "reused from" if reused else "prepared and cached in", cache, bed.kinetic_energy_per_grain,
-                     bed.top)
-        else:
-            log.warning("run.settle = false: the run starts from the poured, unsettled grains (top at %.2f d)",
-                        bed.top)
-        if bed.top > scene.domain.height - 5:
-            return _error(f"domain.height = {scene.domain.height:g}: the {'settled' if scene.run.settle else 'poured'}"
-                          f" bed reaches {bed.top:.1f} d; raise domain.height to at least {math.ceil(bed.top + 5)}")
-    stage[0] = "building the simulation"
-    try:
-        sim = Simulation(scene, make_state(scene, bed), out)
-    except Exception as exc:  # fluid backend construction (OpenFOAM missing, ...)
-        if _fluid_error(exc, log) == EXIT_RUN_FAILED:
-            return EXIT_RUN_FAILED
-        raise
-    stop.attach(sim)
-    log.info("active forces: %s", sim.active_forces())
-    if resume:
-        stage[0] = "restoring the checkpoint"
-        try:
-            restore(sim, meta, arrays)
-        except CheckpointError as exc:
-            return _error(str(exc))
-    from demcouple.io.hdf5 import RunFileError
-
-    stage[0] = "opening the outputs"
-    try:
-        sim.open_outputs(counts=meta["counts"] if resume else None)
-    except RunFileError as exc:  # run.h5 missing, unreadable, short, or still being written by another run
-        return _error(str(exc))
-    sim.progress = None if args.quiet else ProgressBar(scene.run.duration)
-    stage[0] = "the run"
-    reason = failure = None
-    try:
-        reason = sim.run(checkpoint=save_checkpoint)
-    except Exception as exc:  # reported after the summary, so that the reason is the last line on stderr
-        failure = exc
-    finally:
-        if sim.progress is not None:
-            sim.progress.close()
-        stage[0] = "writing summary.json"
-        summary = sim.write_summary(reason)
-        stage[0] = "closing the outputs"
-        sim.close()
-    if isinstance(failure, SimulationError):
-        log.error("%s", failure)
-        return EXIT_RUN_FAILED
-    if failure is not None:
-        if _fluid_error(failure, log) == EXIT_RUN_FAILED:
-            return EXIT_RUN_FAILED
-        return _internal_error(failure, "the run")
-    if reason in EXIT_SIGNAL:
-        log.warning("interrupted by %s at t = %.3f; checkpoint written: resume with 'demcouple run --resume %s'",
-                    reason, sim.time, out)
-        return EXIT_SIGNAL[reason]
     _print_summary(summary, out)
     return 0
+
+
+def _run_failure(exc: Exception, stage: str, log) -> int:
+    """Exit status and one line for an exception out of ``api.run`` (module docstring)."""
+    from demcouple.scene import SceneError
+
+    name = type(exc).__name__
+    if isinstance(exc, SceneError) or name in ("CheckpointError", "RunFileError"):
+        return _error(str(exc))
+    if name == "SimulationError":
+        logging.getLogger("demcouple").error("%s", exc)
+        return EXIT_RUN_FAILED
+    if _fluid_error(exc, log) == EXIT_RUN_FAILED:
+        return EXIT_RUN_FAILED
+    return _internal_error(exc, stage)
 
 
 def _fluid_error(exc, log) -> int:

@@ -1,6 +1,6 @@
 """Command-line entry points ``analyze_main`` (``demcouple analyze``) and ``law_main`` (``demcouple law``).
 
-Thin: parse arguments, read, compute, write. Both return an exit status (0 ok, 2 usage error).
+Thin: parse arguments, call ``postprocess.analyze`` or compute the law table, print. Both return an exit status (0 ok, 2 usage error).
 """
 from __future__ import annotations
 
@@ -16,9 +16,7 @@ import numpy as np
 from demcouple.constants import KAPPA, STANDARD_GRAVITY
 
 from . import laws
-from .profiles import BinningRule
-from .reader import read_run
-from .transport import analyze_run_split, dissipation_split, with_split
+from .analysis import DEFAULTS, AnalysisInputError, analyze
 
 __all__ = ["analyze_main", "law_main"]
 
@@ -51,129 +49,18 @@ def _analyze_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _write_profiles_csv(prof, path: Path) -> None:
-    names, table = prof.table()
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(names)
-        for row in table:
-            w.writerow([f"{v:.8g}" for v in row])
-
-
-def _write_onthefly_csv(run, start, path: Path) -> bool:
-    """``profiles_onthefly.csv``: the window mean of run.h5 ``/profiles_onthefly`` (False when there is none)."""
-    from .onthefly import onthefly_profiles, select_rows
-    from .transport import analysis_window
-
-    rows = run.onthefly_rows()
-    if rows is None:
-        return False
-    t0, t1 = analysis_window(run, run.steady_start() if start is None else start)
-    if not select_rows(rows, t0, t1).size:
-        return False
-    f = onthefly_profiles(rows, t0, t1)
-    cols = {"z": f.z, "dz": f.dz, "phi": f.phi, "phi_slice": f.phi_slice, "vx": f.vel[:, 0], "vz": f.vel[:, 2],
-            "P_zz": f.P[:, 2, 2], "P_zx": f.P[:, 2, 0], "P_xx": f.P[:, 0, 0], "Pkin_zz": f.P_kin[:, 2, 2],
-            "Pkin_zx": f.P_kin[:, 2, 0], "Pcon_zz": f.P_con[:, 2, 2], "Pcon_zx": f.P_con[:, 2, 0],
-            "load_z": f.load[:, 2], "load_x": f.load[:, 0], "load_am_x": f.load_am[:, 0], "f_x": f.f[:, 0],
-            "f_z": f.f[:, 2], "contact_power": f.contact_power, "fluid_power": f.fluid_power, "count": f.count}
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(list(cols))
-        for row in np.column_stack(list(cols.values())):
-            w.writerow([f"{v:.8g}" for v in row])
-    return True
-
-
-def _write_split_csv(split, res, path: Path) -> None:
-    """``dissipation_split.csv``: D^c-up*(z), D^c-down*(z) at the box edges of the profile that carries the split
-    (``res.dissipation_split_source``), starred, with the per-edge rescalings of Fig. 2."""
-    e, up, down = dissipation_split(split)
-    rs, m = math.sqrt(res.s), res.M_star
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["z", "z_minus_zc", "Dc_up_star", "Dc_down_star", "Dc_up_over_M2", "Dc_down_over_M", "source"])
-        for z, u, d in zip(e, up / rs, down / rs):
-            w.writerow([f"{z:.8g}", f"{z - res.z_c:.8g}", f"{u:.8g}", f"{d:.8g}", f"{u / m ** 2:.8g}" if m > 0 else "",
-                        f"{d / m:.8g}" if m > 0 else "", res.dissipation_split_source])
-
-
 def analyze_main(argv: list[str] | None = None) -> int:
-    """``demcouple analyze RUN_DIR... --out DIR``: per-run transport.json + profiles.csv; with >= 3 runs of
-    one (s, Ga) also fit.json, figures (PNG + CSV) and report.md."""
+    """``demcouple analyze RUN_DIR... --out DIR``: ``postprocess.analyze`` (per-run transport.json + profiles.csv;
+    with >= 3 runs of one (s, Ga) also fit.json, figures (PNG + CSV) and report.md)."""
     args = _analyze_parser().parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    if args.start is not None and len(args.start) not in (1, len(args.runs)):
-        print(f"demcouple analyze: --start takes 1 or {len(args.runs)} values, got {len(args.start)}",
-              file=sys.stderr)
-        return 2
-    rule = BinningRule(mode=args.bins, dz=args.dz, phi_dense=args.phi_dense, min_count=args.min_count,
-                       growth=args.growth)
-    results, profiles, splits, names = [], [], [], []
-    for k, rd in enumerate(args.runs):
-        try:
-            run = read_run(rd)
-        except (FileNotFoundError, KeyError, ValueError) as e:
-            print(f"demcouple analyze: {rd}: {e}", file=sys.stderr)
-            return 2
-        t0 = None if args.start is None else args.start[k if len(args.start) > 1 else 0]
-        if t0 is not None and args.start_rule == "max":
-            sf = run.summary.get("steady_from") if run.summary.get("steady", True) else None
-            t0 = max(t0, float(sf)) if sf is not None else t0
-        start = None if t0 is None else int(np.searchsorted(run.snapshot_t, t0))
-        prof, res, split = analyze_run_split(run, start=start, stride=args.stride, rule=rule,
-                                             zc_offset=args.zc_offset or 0.0, zr_window=args.zr_window)
-        name = Path(rd).resolve().name
-        if name in names:
-            name = f"{k:03d}_{name}"
-        names.append(name)
-        d = out / name
-        d.mkdir(parents=True, exist_ok=True)
-        (d / "transport.json").write_text(json.dumps(res.to_dict(), indent=2))
-        _write_profiles_csv(prof, d / "profiles.csv")
-        _write_onthefly_csv(run, start, d / "profiles_onthefly.csv")
-        _write_split_csv(split, res, d / "dissipation_split.csv")
-        results.append(res)
-        profiles.append(prof)
-        splits.append(split)
-        print(f"{name}: Q*={res.Q_star:.4g} M*={res.M_star:.4g} vx*={res.vx_star:.4g} z_r={res.z_r:.3f} "
-              f"balance residual={res.balance_residual:.3g} split from {res.dissipation_split_source}")
-    keep = [k for k, r in enumerate(results) if r.Q_star >= args.min_q_star]
-    left_out = [(names[k], results[k]) for k in range(len(results)) if k not in keep]
-    for name, r in left_out:
-        print(f"{name}: Q* = {r.Q_star:.3g} < --min-q-star {args.min_q_star:g}: left out of the fits")
-    results, profiles, splits, names = ([x[k] for k in keep] for x in (results, profiles, splits, names))
-    if len(results) < 3:
-        return 0
-    from .scaling import fit_scaling, write_fit_json
-
+    options = {key: getattr(args, key) for key in DEFAULTS if key != "figures"}
     try:
-        fit = fit_scaling(results, splits)
-    except ValueError as e:
-        print(f"demcouple analyze: no scaling fit: {e}", file=sys.stderr)
-        return 0
-    if args.zc_offset is None:  # recompute the per-run z_c numbers with the collapse offset
-        new = []
-        for r, sp, name in zip(results, splits, names):
-            g = next((g for g in fit.groups if math.isclose(g.s, r.s) and math.isclose(g.Ga, r.Ga)), None)
-            if g is None or not math.isfinite(g.zc_offset):
-                new.append(r)
-                continue
-            r = with_split(r, sp, r.z_r + g.zc_offset)
-            (out / name / "transport.json").write_text(json.dumps(r.to_dict(), indent=2))
-            _write_split_csv(sp, r, out / name / "dissipation_split.csv")
-            new.append(r)
-        results = new
-    write_fit_json(fit, out / "fit.json")
-    figures = []
-    if not args.no_figures:
-        from .plots import all_figures
-        figures = all_figures(results, splits, fit, out)
-    from .report import write_report
-    write_report(fit, results, out, figures, left_out=left_out, min_q_star=args.min_q_star)
-    print(f"fit: c_M={fit.c_M.value:.3g} mu_b={fit.mu_b.value:.3g} Theta_t={fit.Theta_t.value:.4g} "
-          f"vx_t={fit.vx_t.value:.3g} -> {out / 'fit.json'}")
+        written = analyze(args.runs, args.out, echo=print, figures=not args.no_figures, **options)
+    except AnalysisInputError as e:
+        print(f"demcouple analyze: {e}", file=sys.stderr)
+        return 2
+    if written["fit_error"] is not None:
+        print(f"demcouple analyze: no scaling fit: {written['fit_error']}", file=sys.stderr)
     return 0
 
 
