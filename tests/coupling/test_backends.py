@@ -81,3 +81,19 @@ def test_make_fluid_backend():
     assert make_fluid_backend(fake_scene("none"), None) is None
     with pytest.raises(ValueError):
         make_fluid_backend(fake_scene("fluent"), None)
+
+
+def test_builtin_is_a_column_of_the_protocol():
+    """nx and solve_2d are part of FluidBackend; the built-in column has nx = 1 and refuses solve_2d clearly."""
+    def method(*args):
+        return None
+
+    full = dict(z_faces=np.zeros(3), nx=1, solve=method, solve_2d=method, close=method, state_dict=method,
+                load_state_dict=method)
+    assert isinstance(SimpleNamespace(**full), FluidBackend)
+    for name in ("nx", "solve_2d"):
+        assert not isinstance(SimpleNamespace(**{k: v for k, v in full.items() if k != name}), FluidBackend)
+    fluid = BuiltinFluid(fake_scene())
+    assert fluid.nx == 1
+    with pytest.raises(NotImplementedError, match="single column"):
+        fluid.solve_2d(np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)))
