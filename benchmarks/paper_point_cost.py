@@ -77,7 +77,7 @@ def measure(example: str, length: float, spin_up: float, duration: float, bed_ca
         original_sums = simulation_module.symmetric_power_sums
         simulation_module.symmetric_power_sums = clock.wrap("sums", original_sums)
         if sim.profile_sums is not None:
-            sim.profile_sums.accumulate = clock.wrap("sums", sim.profile_sums.accumulate)
+            sim.profile_sums.add_sample = clock.wrap("sums", sim.profile_sums.add_sample)
         bare_cpu = 0.0
         cpu = wall = 0.0
         steps0 = sim.step

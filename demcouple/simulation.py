@@ -1,9 +1,15 @@
-"""Simulation: owns the state, the clock, the fluid coupling and the order of operations (see ``run``)."""
+"""Simulation: owns the state, the clock, the fluid coupling and the order of operations (see ``run``).
+
+Outputs and diagnostics are plug-ins (``schedules.Callback``: a schedule and a callable(sim) that never changes
+the state), the stop rules are ``stop_rules.StopRules``, the summary.json analysis is
+``diagnostics/run_summary.py``; checkpoints go through ``state_dict()`` / ``load_state_dict()``.
+"""
 from __future__ import annotations
 
 import logging
 import math
 import time as _time
+from operator import methodcaller
 from pathlib import Path
 
 import numpy as np
@@ -12,24 +18,25 @@ from demcouple import __version__
 from demcouple.coupling.averaging import (deposit_to_cells, deposit_to_columns, interpolate_velocity,
                                           interpolate_velocity_xz)
 from demcouple.diagnostics.bed_surface import DECORRELATION_TIME, ROW_FIELDS, bed_surface_from_rows  # noqa: F401
-from demcouple.coupling.backends import FluidProfile, make_fluid_backend
+from demcouple.coupling.backends import make_fluid_backend
+from demcouple.fluid.profile import FluidProfile, channel_mean_profile
 from demcouple.coupling.fluid_forces import apply_drag
 from demcouple.constants import ADDED_MASS_SOURCE_TIME
 from demcouple.diagnostics.dissipation import added_mass_force, symmetric_power_sums
 from demcouple.dem.system import ContactParameters, DEMSystem
 from demcouple.io.hdf5 import TIMESERIES, RunFileWriter
 from demcouple.io.summary import NULL_REASONS, write_summary_json
-from demcouple.diagnostics.dissipation import energy_balance_residual
 from demcouple.diagnostics.box_profiles import ProfileSums
-from demcouple.schedules import TimeInterval, WallTimeInterval
+from demcouple.diagnostics.run_summary import (STEADY_CHECK_INTERVAL, SteadyStateTracker, run_summary,
+                                               top_wall_summary)
+from demcouple.schedules import Callback, TimeInterval, WallTimeInterval
 from demcouple.state import Box, ParticleState
-from demcouple.diagnostics.steady_averages import detect_steady_state, hold_steady_state, mean_with_error, relative_error_reached
+from demcouple.stop_rules import StopRules
 
 log = logging.getLogger(__name__)
 
 OVERLAP_WARNING = 0.05  # [d] overlaps above this are logged (issue 3: the maximum overlap must stay below 5 % d)
 OVERLAP_ERROR = 0.2  # [d] overlaps above this mean the contacts are far too soft: stop with a clear error
-STEADY_CHECK_INTERVAL = 5.0  # [sqrt(d/g~)] how often the steady-state detector looks at Q(t), M(t)
 BED_SURFACE_FRACTION = 0.5  # provisional bed surface: highest height where phi >= this * max(phi)
 
 
@@ -43,21 +50,6 @@ def provisional_bed_surface(z_faces: np.ndarray, phi: np.ndarray) -> float:
         return 0.0
     dense = np.nonzero(phi >= BED_SURFACE_FRACTION * phi.max())[0]
     return float(z_faces[dense[-1] + 1])
-
-
-def channel_mean_profile(channel, drag_force_density, tau: float) -> FluidProfile:
-    """The x-average of an x–z ``ChannelProfile`` as a ``FluidProfile`` (for z_bed, run.h5 and VTK).
-
-    u, l_m and φ are column means; τ_f(z) = τ − ∫_z^top f dz from the x-averaged steady momentum balance
-    (drag_force_density (nx, n_cells) [ρp g~]; the dispersive stress of the mean flow is left out).
-    """
-    faces = channel.z
-    drag = np.asarray(drag_force_density).mean(axis=0) * np.diff(faces)
-    above = np.concatenate([np.cumsum(drag[::-1])[::-1][1:], [0.0]])  # drag above each cell's top
-    tau_f = tau - above - 0.5 * drag
-    return FluidProfile(z=faces.copy(), u=channel.u.mean(axis=0), l_m=channel.l_m.mean(axis=0), tau_f=tau_f,
-                        phi=channel.phi.mean(axis=0), iterations=int(channel.iterations),
-                        residual=float(channel.change))
 
 
 def phi_histogram(z, radius, area, dz=0.25, top=None):
@@ -101,7 +93,7 @@ class Simulation:
         self.u_at_grain = np.zeros(n)
         self.fluid_profile: FluidProfile | None = None  # the column (x-averaged for an x-z channel)
         # x-z channel (fluid.openfoam.dims = 2): nx columns; the flow the grains feel is fluid_velocity_xz
-        self.n_columns = int(getattr(self.fluid, "nx", 1)) if self.fluid is not None else 1
+        self.n_columns = int(self.fluid.nx) if self.fluid is not None else 1
         self.channel_profile = None  # last ChannelProfile of an x-z channel (outputs)
         self.fluid_velocity_xz: np.ndarray | None = None  # (nx, n_cells + 1) [sqrt(g~ d)]
         if self.fluid is not None:
@@ -127,10 +119,7 @@ class Simulation:
         self.progress = progress
         self.series = {name: [] for name in TIMESERIES}  # all samples of this run (for steady-state tests)
         self._pending = {name: [] for name in TIMESERIES}  # not yet in run.h5
-        self.steady = None
-        self.t_steady: float | None = None
-        self.steady_check_passed: bool | None = None  # the latest detector check itself (before the hold rule)
-        self.steady_checked_samples = 0  # record length at that check
+        self.steady_state = SteadyStateTracker()  # steady, t_steady, steady_check_passed (properties below)
         self.writer: RunFileWriter | None = None
         self.vtk = None
         self.timeseries_schedule = TimeInterval(scene.run.timeseries_interval)
@@ -138,6 +127,22 @@ class Simulation:
         self.fluid_schedule = TimeInterval(scene.run.fluid_output_interval)
         self.steady_schedule = TimeInterval(STEADY_CHECK_INTERVAL, start=0.0)
         self.checkpoint_schedule = WallTimeInterval(scene.run.checkpoint_interval)
+        # the plug-ins: inside the step, before the step counter moves on (samples of the next outputs) ...
+        self.step_callbacks: list[Callback] = []
+        # ... and after it, in this order (run()); the VTK frames join in open_outputs
+        # (the methods are looked up on the instance at each call: methodcaller)
+        self.callbacks: list[Callback] = [
+            Callback(methodcaller("record_sample"), self.timeseries_schedule, name="timeseries"),
+            Callback(methodcaller("write_snapshot"), self.snapshot_schedule, name="snapshots",
+                     active=_has_writer),
+            Callback(methodcaller("write_fluid"), self.fluid_schedule, name="fluid",
+                     active=lambda sim: sim.writer is not None and sim.fluid_profile is not None)]
+        if self.profile_sums is not None:
+            sampling, rows = self.profile_sums.callbacks()
+            self.step_callbacks.append(sampling)
+            self.callbacks.append(rows)
+        self.callbacks.append(Callback(methodcaller("update_steady_state"), self.steady_schedule,
+                                       name="steady_state"))
         self.wall_start = _time.monotonic()
         self.wall_elapsed_before = 0.0  # wall time of earlier segments of a resumed run
         self.fluid_seconds = 0.0
@@ -162,6 +167,45 @@ class Simulation:
             # on resume keep the frames written up to the checkpoint time (the time itself included)
             self.vtk = VTKWriter(self.run_dir, self.scene.run.vtk_interval,
                                  resume_time=self.time + 0.5 * self.dt if counts is not None else None)
+            # the VTK frames come after the run.h5 outputs and before the steady-state check (run())
+            self.callbacks = [c for c in self.callbacks if c.name != "vtk"]
+            at = next(k for k, c in enumerate(self.callbacks) if c.name == "steady_state")
+            self.callbacks.insert(at, self.vtk.callback())
+
+    # ------------------------------------------------------------------ steady state (diagnostics/run_summary.py)
+    @property
+    def steady(self):
+        """The latest ``SteadyState`` of the steady-state check (None before the first)."""
+        return self.steady_state.steady
+
+    @steady.setter
+    def steady(self, value) -> None:
+        self.steady_state.steady = value
+
+    @property
+    def t_steady(self) -> float | None:
+        return self.steady_state.t_steady
+
+    @t_steady.setter
+    def t_steady(self, value: float | None) -> None:
+        self.steady_state.t_steady = value
+
+    @property
+    def steady_check_passed(self) -> bool | None:
+        """The latest detector check itself (before the hold rule)."""
+        return self.steady_state.check_passed
+
+    @steady_check_passed.setter
+    def steady_check_passed(self, value: bool | None) -> None:
+        self.steady_state.check_passed = value
+
+    @property
+    def steady_checked_samples(self) -> int:
+        return self.steady_state.checked_samples
+
+    @steady_checked_samples.setter
+    def steady_checked_samples(self, value: int) -> None:
+        self.steady_state.checked_samples = value
 
     def contact_count(self) -> np.ndarray:
         return self.dem.contact_count()
@@ -321,41 +365,20 @@ class Simulation:
                    "fluid_force": self.fluid_force}
         self.writer.append_snapshot(self.time, vectors, pi, pj, nl.pair_force[touching], branch)
 
+    def write_fluid(self) -> None:
+        """One row of ``/fluid`` in run.h5 (the column, x-averaged for an x-z channel)."""
+        self.writer.append_fluid(self.time, self.fluid_profile, self.last_drag_force_density)
+
     def update_steady_state(self) -> None:
-        """Run the steady-state detector on the record so far; steady from the second passing check in a row,
-        then steady for good (``statistics.hold_steady_state``: later checks may move t_s, a failed one is
-        logged, not reported)."""
-        t = np.asarray(self.series["t"])
-        if t.size < 64 or t.size == self.steady_checked_samples:  # nothing new since the last check
-            return
-        self.steady_checked_samples = t.size
-        current = detect_steady_state(t, [np.asarray(self.series["Q"]), np.asarray(self.series["M"])])
-        before = self.t_steady
-        self.steady = hold_steady_state(before, current, t, bool(self.steady_check_passed))
-        self.t_steady = self.steady.t_steady if self.steady.steady else None
-        if before is None and self.t_steady is not None:
-            log.info("t = %.1f: steady state reached (from t_s = %.1f)", self.time, self.t_steady)
-        elif before is not None and current.steady and current.t_steady != before:
-            log.info("t = %.1f: steady-state start moved from t_s = %.1f to %.1f", self.time, before, self.t_steady)
-        elif before is not None and not current.steady and self.steady_check_passed:
-            log.info("t = %.1f: the steady-state test does not pass on the record so far; still reported steady "
-                     "from t_s = %.1f (once steady, a run stays steady: docs/scene_reference.md)", self.time, before)
-        self.steady_check_passed = current.steady
+        """Run the steady-state detector on the record so far (``run_summary.SteadyStateTracker``: steady from
+        the second passing check in a row, then steady for good)."""
+        self.steady_state.update(self.series, self.time)
 
     def _outputs_due(self) -> None:
-        if self.timeseries_schedule.is_due(self.time):
-            self.record_sample()
-        if self.writer is not None:
-            if self.snapshot_schedule.is_due(self.time):
-                self.write_snapshot()
-            if self.fluid_profile is not None and self.fluid_schedule.is_due(self.time):
-                self.writer.append_fluid(self.time, self.fluid_profile, self.last_drag_force_density)
-            if self.profile_sums is not None:
-                self.profile_sums.write_due(self)
-        if self.vtk is not None and self.vtk.is_due(self.time):
-            self.vtk.write(self)
-        if self.steady_schedule.is_due(self.time):
-            self.update_steady_state()
+        """The plug-ins after a step, in order: time series sample, HDF5 snapshot, fluid profile, profile row,
+        VTK frame, steady-state check."""
+        for callback in self.callbacks:
+            callback(self)
 
     # ------------------------------------------------------------------ checks
     def check_state(self) -> None:
@@ -376,22 +399,19 @@ class Simulation:
 
     # ------------------------------------------------------------------ main loop
     def should_stop(self, duration: float) -> str | None:
-        if self.stop_requested:
-            return self.stop_requested
-        if self.time >= duration - 1e-9 * duration:
-            return "duration"
-        run = self.scene.run
-        if run.max_wall_time > 0 and self.wall_seconds() >= run.max_wall_time:
-            return "max_wall_time"
-        if run.target_rel_error and self.t_steady is not None:
-            t = np.asarray(self.series["t"])
-            q = np.asarray(self.series["Q"])[t >= self.t_steady]
-            if relative_error_reached(q, run.target_rel_error):
-                return "target_rel_error"
-        return None
+        """The reason to stop now, or None (``stop_rules.StopRules``)."""
+        return StopRules(self.scene.run, duration).reason(self)
 
     def wall_seconds(self) -> float:
         return self.wall_elapsed_before + (_time.monotonic() - self.wall_start)
+
+    def checkpoint_callback(self, checkpoint) -> Callback:
+        """The checkpoint plug-in: flush the time series, then ``checkpoint(sim)``, on the wall-clock schedule."""
+        def save(sim) -> None:
+            sim.flush_samples()
+            checkpoint(sim)
+
+        return Callback(save, self.checkpoint_schedule, name="checkpoint")
 
     def run(self, duration: float | None = None, checkpoint=None) -> str:
         """Advance until ``duration`` (default scene.run.duration) or another stop rule; returns the reason.
@@ -405,29 +425,37 @@ class Simulation:
                     (f_x = drag + the added-mass reaction -m_a dv_x/dt of the interval, the latter as a running
                      mean over ADDED_MASS_SOURCE_TIME: _update_added_mass_source)
                     (x-z channel: per column, -> solve_2d -> u(x, z); u(z) = its x-average for outputs)
-                    check the state (NaN, overlaps); checkpoint if due (wall clock) or stopping
-                    stop if t >= duration, wall time, target error reached, or a signal arrived
+                    check the state (NaN, overlaps)
+                    stop rules (stop_rules.StopRules): a signal arrived, t >= duration, wall time, target error
+                    checkpoint plug-in if due (schedule: wall clock, run.checkpoint_interval) or stopping
+                    stop if a rule said so
                 DEM step:
                     1. v += dt/2 a; omega += dt/2 T/I; x += dt v  (wrap x, y; reflect at the top)
                     2. rebuild the Verlet list if a grain moved > skin/2
                     3. contact forces at the new positions (predicted end-of-step velocities)
                     4. v += dt/2 a; omega += dt/2 T/I
                     5. drag: implicit relaxation toward u(z_i); deposit phi, f_x, B shares on the fluid cells
-                    6. every-step sums of D^c, D^d (diagnostics/dissipation.py); every run.profile_every steps the box
-                       profiles of the momentum balance (diagnostics/box_profiles.py, plug-in ProfileSums)
+                    6. every-step sums of D^c, D^d (diagnostics/dissipation.py); the step plug-ins
+                       (``step_callbacks``): every run.profile_every steps the box profiles of the momentum
+                       balance (diagnostics/box_profiles.py, ProfileSums, schedule IterationInterval)
                 step += 1; t = step dt
-                outputs due: time series sample, HDF5 snapshot, fluid profile, profile row, VTK frame,
-                             steady-state test
-            at exit: flush outputs, final checkpoint
-        ``checkpoint`` is a callable(sim) that writes a checkpoint (io/checkpoint.py).
+                the output plug-ins (``callbacks``, each with its schedule, schedules.py), in this order:
+                    time series sample (run.timeseries_interval), HDF5 snapshot (run.snapshot_interval),
+                    fluid profile (run.fluid_output_interval), profile row (run.profile_interval),
+                    VTK frame (run.vtk_interval), steady-state check (every STEADY_CHECK_INTERVAL)
+            at exit: flush outputs (a stop at a boundary has written the final checkpoint)
+        ``checkpoint`` is a callable(sim) that writes a checkpoint (io/checkpoint.py ``save_checkpoint``); it
+        runs as the checkpoint plug-in. Plug-ins read the simulation and never change its state.
         """
         duration = self.scene.run.duration if duration is None else duration
+        stop_rules = StopRules(self.scene.run, duration)
+        saver = None if checkpoint is None else self.checkpoint_callback(checkpoint)
         if self.step == 0 and self.last_boundary_step < 0:
             if self.fluid is not None:
                 self.solve_fluid()
             self.last_boundary_step = 0
             self._outputs_due()
-        elif self.step == self.last_boundary_step and self.should_stop(duration) == "duration":
+        elif self.step == self.last_boundary_step and stop_rules.reason(self) == "duration":
             return "duration"  # resumed from the final checkpoint of a finished run: nothing to add
         n = self.coupling_interval
         last_report = _time.monotonic()
@@ -440,10 +468,12 @@ class Simulation:
                         self.solve_fluid()
                     self.last_boundary_step = self.step
                     self.check_state()
-                    reason = self.should_stop(duration)
-                    if checkpoint is not None and (reason is not None or self.checkpoint_schedule.is_due()):
-                        self.flush_samples()
-                        checkpoint(self)
+                    reason = stop_rules.reason(self)
+                    if saver is not None:
+                        if reason is not None:
+                            saver.func(self)  # the final checkpoint, whatever the wall clock says
+                        else:
+                            saver(self)
                     if reason is not None:
                         break
                     now = _time.monotonic()
@@ -466,8 +496,8 @@ class Simulation:
                 self.dissipation_sums[0] += dc
                 self.dissipation_sums[1] += dd
                 self.dissipation_sums[2] += 1
-                if self.profile_sums is not None:
-                    self.profile_sums.accumulate(self)
+                for callback in self.step_callbacks:
+                    callback(self)
                 self.step += 1
                 self.time = self.step * self.dt
                 self._outputs_due()
@@ -477,116 +507,115 @@ class Simulation:
             self.progress.update(self.time, None, self.steady, t_steady=self.t_steady)
         return reason
 
+    # ------------------------------------------------------------------ checkpoints (io/checkpoint.py)
+    # checkpoint key -> schedule attribute (the key names are the checkpoint file's, kept since format 1)
+    SCHEDULE_KEYS = ("timeseries_schedule", "snapshot_schedule", "fluid_schedule", "steady_schedule")
+
+    def state_dict(self) -> dict:
+        """The run state, taken at a coupling boundary (the interval accumulators are then empty): name ->
+        a JSON-able value (the checkpoint's meta) or an ndarray (its arrays), the names of the checkpoint file
+        (io/checkpoint.py, format ``demcouple-checkpoint-1``). Positions, velocities, spins, forces and torques
+        (the next half kick uses them), the tangential springs as (i, j, spring) triples, the wall springs, the
+        clock, the schedules' next times, the in-memory time series, run.h5's output counts, the fluid profile
+        and the backend's warm-start state, the smoothed added-mass source and the partial interval of the
+        on-the-fly profile sums. The arrays are the simulation's own (copy before changing them)."""
+        s = self.state
+        pi, pj, spring = self.dem.neighbors.contact_history()
+        d = {
+            "step": self.step, "time": self.time, "last_boundary_step": self.last_boundary_step,
+            "t_steady": self.t_steady, "warned": sorted(self.warned), "wall_seconds": self.wall_seconds(),
+            "dem_seconds": self.dem_seconds, "fluid_seconds": self.fluid_seconds,
+            "coupling_seconds": self.coupling_seconds,
+            "schedules": {name: getattr(self, name).state_dict() for name in self.SCHEDULE_KEYS},
+            "counts": self.writer.counts() if self.writer is not None else None,
+            "n_particles": s.n,
+            "dissipation_sums": list(self.dissipation_sums),
+            "top_wall_contacts": int(self.dem.top_wall_contacts), "z_max_reached": float(self.z_max_reached),
+            "position": s.position, "velocity": s.velocity, "omega": s.omega, "force": s.force,
+            "torque": s.torque, "radius": s.radius, "fixed": s.fixed, "wall_spring": self.dem.wall_spring,
+            "history_i": pi, "history_j": pj, "history_spring": spring,
+        }
+        for name in TIMESERIES:
+            d["series_" + name] = np.asarray(self.series[name], dtype=np.float64)
+        if self.fluid is not None:
+            p = self.fluid_profile
+            d.update({"profile_z": p.z, "profile_u": p.u, "profile_l_m": p.l_m, "profile_tau_f": p.tau_f,
+                      "profile_phi": p.phi, "last_drag_force_density": self.last_drag_force_density})
+            d["profile_iterations"] = int(p.iterations)
+            d["profile_residual"] = float(p.residual)
+            for key, value in self.fluid.state_dict().items():
+                d["fluid_state_" + key] = np.asarray(value)
+            if self.fluid_velocity_xz is not None:  # x-z channel: the u(x, z) the grains feel
+                d["fluid_velocity_xz"] = self.fluid_velocity_xz
+            if self.feeds_added_mass:  # the smoothed added-mass reaction (a running mean)
+                d["added_mass_source"] = self.added_mass_source
+        if self.profile_sums is not None:
+            d.update(self.profile_sums.state_dict())
+        return d
+
+    def load_state_dict(self, d: dict) -> None:
+        """Continue from ``state_dict()`` of the same scene (a freshly constructed Simulation): a resumed run is
+        bit-identical to the uninterrupted one. The neighbour list is rebuilt (the force gather sums partners in
+        index order, so the rebuild time changes no bit). Checkpoints from before issue 10 lack
+        ``top_wall_contacts`` and ``z_max_reached``; the scene check is io/checkpoint.py's ``restore``."""
+        s = self.state
+        for name in ("position", "velocity", "omega", "force", "torque"):
+            getattr(s, name)[:] = d[name]
+        self.dem.wall_spring[:] = d["wall_spring"]
+        self.dem.neighbors.build(s)
+        self.dem.neighbors.spring[:] = 0.0
+        self.dem.neighbors.load_contact_history(d["history_i"], d["history_j"], d["history_spring"])
+        self.step = int(d["step"])
+        self.time = float(d["time"])
+        self.last_boundary_step = int(d["last_boundary_step"])
+        self.t_steady = d["t_steady"]
+        self.warned = set(d["warned"])
+        self.wall_elapsed_before = float(d["wall_seconds"])
+        self.dem_seconds = float(d["dem_seconds"])
+        self.fluid_seconds = float(d["fluid_seconds"])
+        self.coupling_seconds = float(d["coupling_seconds"])
+        for name, next_time in d["schedules"].items():
+            getattr(self, name).load_state_dict(next_time)
+        self.series = {name: list(d["series_" + name]) for name in TIMESERIES}
+        self.dissipation_sums = [float(d["dissipation_sums"][0]), float(d["dissipation_sums"][1]),
+                                 int(d["dissipation_sums"][2])]
+        self.dem.top_wall_contacts = int(d.get("top_wall_contacts", 0))  # absent in checkpoints before issue 10
+        self.z_max_reached = float(d.get("z_max_reached", self.z_max_reached))
+        if self.profile_sums is not None:
+            self.profile_sums.load_state_dict(d, self.time)
+        if self.fluid is not None:
+            self.fluid_profile = FluidProfile(z=d["profile_z"], u=d["profile_u"], l_m=d["profile_l_m"],
+                                              tau_f=d["profile_tau_f"], phi=d["profile_phi"],
+                                              iterations=int(d["profile_iterations"]),
+                                              residual=float(d["profile_residual"]))
+            self.last_drag_force_density = d["last_drag_force_density"]
+            if "fluid_velocity_xz" in d:
+                self.fluid_velocity_xz = np.ascontiguousarray(d["fluid_velocity_xz"])
+            if "added_mass_source" in d and self.feeds_added_mass:
+                self.added_mass_source[:] = d["added_mass_source"]
+                self.last_added_mass_force_density = self.added_mass_source.mean(axis=0)
+            self.fluid.load_state_dict({k[len("fluid_state_"):]: v for k, v in d.items()
+                                        if k.startswith("fluid_state_")})
+
     # ------------------------------------------------------------------ results
     def summary(self, stop_reason: str | None = None) -> dict:
-        """Steady-state averages with block-averaging errors, and the scene's numbers (summary.json)."""
+        """Steady-state averages with block-averaging errors, and the scene's numbers (summary.json):
+        ``diagnostics/run_summary.py`` on this run's time series and on-the-fly profile rows."""
         self.update_steady_state()
-        t = np.asarray(self.series["t"])
-        steady = self.t_steady is not None
-        t_from = self.t_steady if steady else (t[-1] / 2 if t.size else 0.0)
-        sel = t >= t_from
-        out = {"s": self.scene.physics.s, "Ga": self.scene.physics.Ga, "Theta": self.scene.physics.Theta,
-               "slope_deg": self.scene.physics.slope_deg, "steady": bool(steady),
-               "t_steady": float(self.t_steady) if steady else None, "steady_from": float(t_from),
-               "steady_final_check": self.steady_check_passed,
-               "t_end": float(self.time), "steps": int(self.step), "dt": self.dt,
-               "n_particles": int(self.state.n), "n_mobile": int(self.state.n_mobile),
-               "fluid_backend": self.scene.fluid.backend, "stop_reason": stop_reason,
-               "bed_surface_criterion": "provisional: z_bed = highest fluid-cell top with phi >= 0.5 max(phi); "
-                                        "M counts mobile grains whose centre is above z_bed",
-               "z_r": float("nan"),
-               "wall_seconds": self.wall_seconds(), "dem_seconds": self.dem_seconds,
-               "fluid_seconds": self.fluid_seconds, "coupling_seconds": self.coupling_seconds,
-               "code_version": __version__,
-               **self.top_wall_summary(),
-               "units": {"Q_star": "Q/(rho_p d sqrt(s g~ d))", "M_star": "M/(rho_p d)", "vx_star": "v/sqrt(s g~ d)",
-                         "t": "sqrt(d/g~)"}}
-        reasons: dict[str, str] = {}  # why a number is not determined (summary.json: null + null_reasons)
-        if self.steady_check_passed is None:
-            reasons["steady_final_check"] = ("fewer than 64 time-series samples: the steady-state detector has "
-                                             "not looked at this run (run longer)")
-        if not steady:
-            reasons["t_steady"] = (f"not steady by t = {self.time:.4g}: the averages are over t >= steady_from "
-                                   "(the last half of the run)")
-        for key, name in (("Q_star", "Q_star"), ("M_star", "M_star"), ("D_c_star", "D_c_star"),
-                          ("D_d_star", "D_d_star")):
-            x = np.asarray(self.series[name])[sel]
-            ba = mean_with_error(x)  # diagnostics/steady_averages.py: the one estimator of the summary and postprocess
-            n = int(np.count_nonzero(np.isfinite(x)))
-            out[key], out[key + "_err"] = float(ba.mean), float(ba.std_error)
-            # item 23: whether the blocking found a plateau, and the window's effective number of samples
-            out[key + "_err_converged"] = bool(ba.converged)
-            out[key + "_n_effective"] = float(n / ba.correlation_time) if n >= 2 else float("nan")
-            if n >= 2 and not ba.converged and key in ("Q_star", "M_star"):
-                log.warning("%s: the blocked error over t >= %.4g found no plateau (window too short to tell, "
-                            "~%.0f independent samples): %s_err = %.2g is likely low (run longer)", name, t_from,
-                            out[key + "_n_effective"], key, out[key + "_err"])
-            if n == 1:
-                reasons[key + "_err"] = f"one sample of {name} at t >= {t_from:.4g}: no error estimate (run longer)"
-            elif n == 0:
-                reasons[key] = reasons[key + "_err"] = (f"no sample of {name} at t >= {t_from:.4g} "
-                                                        f"(t_end = {self.time:.4g}): run longer")
-            if n < 2:
-                reasons[key + "_n_effective"] = reasons[key + "_err"]
-        self._bed_surface_from_profiles(out, t_from)
-        if not math.isfinite(out["z_r"]):
-            reasons["z_r"] = (f"z_r not determined: the on-the-fly profile rows from t = {t_from:.4g} to "
-                              f"{self.time:.4g} are too few, or absent (run.profile_every / run.profile_interval "
-                              "= 0), or show no maximum of P_zz d<v_x>/dz; M_star is the provisional "
-                              "time-series rule (run longer)")
-        # paper Eq. (2): Q* cos(alpha)/2 = D^c* + D^d*, from every-step sums; the formula postprocess uses too
-        out["energy_balance_residual"] = energy_balance_residual(out["Q_star"], out["D_c_star"], out["D_d_star"],
-                                                                 self.scene.physics.slope_deg)
-        if not math.isfinite(out["energy_balance_residual"]):
-            reasons["energy_balance_residual"] = (
-                "Q* cos(alpha)/2 = 0 (no transport): the relative residual of Eq. (2) is undefined"
-                if out["Q_star"] == 0 else "Q_star, D_c_star or D_d_star not determined")
-        q, m = out["Q_star"], out["M_star"]
-        out["vx_star"] = q / m if m > 0 else float("nan")
-        if m > 0 and q != 0:
-            out["vx_star_err"] = abs(out["vx_star"]) * math.hypot(out["Q_star_err"] / q, out["M_star_err"] / m)
-        else:
-            out["vx_star_err"] = float("nan")
-        if not m > 0:
-            reasons["vx_star"] = reasons["vx_star_err"] = "M_star = 0 or not determined: vx = Q/M is undefined"
-        elif q == 0:
-            reasons["vx_star_err"] = "Q_star = 0: no relative error of vx = Q/M"
-        out[NULL_REASONS] = {k: v for k, v in reasons.items() if not _finite(out.get(k))}
+        rows = self.writer.profile_rows(ROW_FIELDS) if self.writer is not None else None
+        facts = {"t_end": self.time, "steps": self.step, "dt": self.dt, "n_particles": self.state.n,
+                 "n_mobile": self.state.n_mobile, "wall_seconds": self.wall_seconds(),
+                 "dem_seconds": self.dem_seconds, "fluid_seconds": self.fluid_seconds,
+                 "coupling_seconds": self.coupling_seconds, "code_version": __version__}
+        out, reasons = run_summary(self.scene, self.series, rows, self.steady_state, facts,
+                                   self.top_wall_summary(), stop_reason)
+        out[NULL_REASONS] = reasons
         return out
 
     def top_wall_summary(self) -> dict:
-        """Did grains reach the reflective top? ``z_max_reached``: the highest grain top at the time-series
-        samples [d] (near a hop's apex z moves g~ dt_s^2/8 between samples), or domain.height once a grain was
-        reflected; ``n_top_wall_contacts``: reflections (integrators.kick_drift); ``clean``: false when the top was
-        touched (the paper's top is never reached), with the reason in ``clean_reason``."""
-        height = float(self.state.box.height)
-        hits = int(self.dem.top_wall_contacts)
-        z_max = height if hits else min(self.z_max_reached, height)
-        reason = None
-        if hits:
-            reason = (f"grains touched the reflective top wall {hits} times (domain.height = {height:g} d, ballistic "
-                      f"bound {self.scene.top_wall_bound:.0f} d): raise domain.height or omit it for the automatic "
-                      f"height")
-        return {"domain_height": height, "z_max_reached": z_max, "n_top_wall_contacts": hits,
-                "clean": hits == 0, "clean_reason": reason}
-
-    def _bed_surface_from_profiles(self, out: dict, t_from: float) -> None:
-        """Replace the provisional M* of ``out`` by the paper's: M* = ∫_{z_r}^top φ dz with z_r the maximum of
-        P_zz d<v_x>/dz (diagnostics/bed_surface.py) of the on-the-fly profiles (diagnostics/box_profiles.py) averaged over the rows from
-        ``t_from``; M*(t) per row gives the block error. Keeps ``M_star_provisional``. No-op without rows."""
-        rows = self.writer.profile_rows(ROW_FIELDS) if self.writer is not None else None
-        if rows is None:
-            return
-        surface = bed_surface_from_rows(rows, t_from)  # the rule `demcouple analyze` applies to the same rows
-        if surface is None:
-            return
-        z_r = surface.z_r
-        out["M_star_provisional"], out["M_star_provisional_err"] = out["M_star"], out["M_star_err"]
-        out["M_star"], out["M_star_err"] = surface.M_star, surface.M_star_err
-        out["z_r"] = z_r
-        out["bed_surface_criterion"] = ("z_r = height of the maximum of P_zz d<v_x>/dz (paper, supplement) of the "
-                                        f"on-the-fly profiles over t >= {t_from:.4g}; M* = integral of phi above "
-                                        "z_r; M_star_provisional: grains above the provisional z_bed (time series)")
+        """``run_summary.top_wall_summary`` of this run (did grains reach the reflective top?)."""
+        return top_wall_summary(self.state.box.height, self.dem.top_wall_contacts, self.z_max_reached,
+                                self.scene.top_wall_bound)
 
     def write_summary(self, stop_reason: str | None = None) -> dict:
         """Write ``summary()`` as strict JSON (io/summary.py): a number that cannot be determined is null, with
@@ -620,8 +649,8 @@ class Simulation:
         return "; ".join(parts)
 
 
-def _finite(value) -> bool:
-    return isinstance(value, (int, float)) and math.isfinite(value)
+def _has_writer(sim) -> bool:
+    return sim.writer is not None
 
 
 def make_state(scene, bed) -> ParticleState:

@@ -59,7 +59,7 @@ from demcouple.coupling.averaging import find_cell
 from demcouple.diagnostics.dissipation import added_mass_force, symmetric_power
 from demcouple.dem.periodic import minimum_image
 from demcouple.fluid.grid import make_grid
-from demcouple.schedules import TimeInterval
+from demcouple.schedules import Callback, IterationInterval, TimeInterval
 
 # columns of the raw sums (ProfileSums.sums[box, column])
 (COUNT, VOL, SLICE, MVX, MVZ, MVXX, MVZZ, MVZX, CXX, CZZ, CZX, CXZ, FX, FZ, AMX, AMZ, FXF, FZF, AMXF, AMZF,
@@ -241,10 +241,14 @@ def momentum_above(edges: np.ndarray, z: np.ndarray, momentum: np.ndarray, area:
 class ProfileSums:
     """Accumulates the box sums every ``every`` DEM steps and writes interval means at ``interval``.
 
-    Hooks (Simulation): ``accumulate(sim)`` after each DEM step (before the step counter moves on), ``write_due
-    (sim)`` with the other outputs, ``state_dict`` / ``load_state_dict`` for checkpoints (the partial interval is
-    kept there, so a resumed run writes the same rows as an uninterrupted one). A tail shorter than an interval
-    at the end of a run is not written (it stays in the final checkpoint and continues on resume).
+    A plug-in of ``Simulation`` with two schedules (demcouple/schedules.py): ``sample_schedule``
+    (``IterationInterval(every, offset=1)``: ``add_sample(sim)`` inside each DEM step, before the step counter
+    moves on) and ``schedule`` (``TimeInterval(interval)``: ``write_row(sim)`` with the other outputs);
+    ``callbacks()`` gives both as ``Callback``s. ``accumulate(sim)`` / ``write_due(sim)`` are the same with the
+    schedule looked at first. ``state_dict`` / ``load_state_dict`` for checkpoints (the partial interval and
+    the row schedule's next time are kept there, so a resumed run writes the same rows as an uninterrupted
+    one). A tail shorter than an interval at the end of a run is not written (it stays in the final checkpoint
+    and continues on resume).
     """
 
     def __init__(self, edges, area: float, every: int, interval: float, n_particles: int, dt: float):
@@ -256,7 +260,8 @@ class ProfileSums:
         self.sums = np.zeros((self.edges.size - 1, N_SUMS))
         self.n_samples = 0
         self.t_start = 0.0
-        self.schedule = TimeInterval(self.interval)
+        self.schedule = TimeInterval(self.interval)  # rows
+        self.sample_schedule = IterationInterval(self.every, offset=1)  # samples, called before step += 1
         self.pair_sum = np.zeros((n_particles, 3))
 
     @classmethod
@@ -276,10 +281,20 @@ class ProfileSums:
         """Group attributes of ``/profiles_onthefly`` (also checked on resume)."""
         return {"every": self.every, "interval": self.interval, "dt": self.dt, "area": self.area}
 
+    def callbacks(self) -> tuple[Callback, Callback]:
+        """(sampling inside the step, row writing with the outputs; the latter only while ``sim.writer``)."""
+        # the methods are looked up at each call (a benchmark may wrap them with a timer)
+        return (Callback(lambda sim: self.add_sample(sim), self.sample_schedule, name="profile_samples"),
+                Callback(lambda sim: self.write_row(sim), self.schedule, name="profile_rows",
+                         active=lambda sim: sim.writer is not None))
+
     def accumulate(self, sim) -> None:
         """Add the end-of-step state of ``sim`` (step ``sim.step + 1``) when that step is a multiple of every."""
-        if (sim.step + 1) % self.every:
-            return
+        if self.sample_schedule(sim):
+            self.add_sample(sim)
+
+    def add_sample(self, sim) -> None:
+        """Add the end-of-step state of ``sim`` to the box sums (reads ``sim``, changes only the sums)."""
         s, nl = sim.state, sim.dem.neighbors
         accumulate_profile_sums(self.edges, s.position, s.velocity, sim.velocity_before, s.force,
                                 sim.fluid_force, s.mass, s.radius, sim.added_mass, s.fixed, sim.dem.gravity, sim.dt,
@@ -302,11 +317,15 @@ class ProfileSums:
 
     def write_due(self, sim) -> None:
         """Write a row to ``sim.writer`` at each multiple of ``interval`` (skipped while no sample was taken)."""
-        if self.schedule.is_due(sim.time) and sim.writer is not None:
-            if self.n_samples:
-                sim.writer.append_profiles(self.pop_means(sim.time, sim.state))
-            else:
-                self.t_start = float(sim.time)
+        if self.schedule(sim) and sim.writer is not None:
+            self.write_row(sim)
+
+    def write_row(self, sim) -> None:
+        """Append the interval's row to ``sim.writer`` (none while no sample was taken: the interval restarts)."""
+        if self.n_samples:
+            sim.writer.append_profiles(self.pop_means(sim.time, sim.state))
+        else:
+            self.t_start = float(sim.time)
 
     def state_dict(self) -> dict[str, np.ndarray]:
         return {"profile_sums": self.sums.copy(), "profile_edges": self.edges.copy(),
@@ -322,7 +341,8 @@ class ProfileSums:
             self.sums[:] = 0.0
             self.n_samples = 0
             self.t_start = float(time)
-            self.schedule = TimeInterval(self.interval, start=time)
+            # in place: the row Callback holds this schedule object
+            self.schedule.next_time = TimeInterval(self.interval, start=time).next_time
             return
         self.sums[:] = d["profile_sums"]
         self.n_samples = int(counters[0])

@@ -1,5 +1,8 @@
 """Checkpoints: the whole run state in one .npz, written atomically; restore gives a bit-identical continuation.
 
+The state is ``Simulation.state_dict()`` (restored by ``Simulation.load_state_dict``); this module owns the
+file: the ``meta`` JSON member (format, scene fingerprint, the state's plain values) beside one member per
+array, atomic writes, the previous checkpoint, and the checks on reading.
 Written only at coupling boundaries (the interval accumulators are then empty). Holds positions, velocities,
 spins, forces and torques (the next half kick uses them), the tangential springs as (i, j, spring) triples
 (independent of the neighbour list, which is rebuilt on restore: the force gather sums partners in index order,
@@ -19,7 +22,6 @@ from pathlib import Path
 
 import numpy as np
 
-from demcouple.coupling.backends import FluidProfile
 from demcouple.io.hdf5 import TIMESERIES
 from demcouple.scene import without_later_defaults
 
@@ -43,42 +45,19 @@ def scene_fingerprint(scene) -> str:
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
 
+def split_state(state: dict) -> tuple[dict, dict]:
+    """(meta, arrays) of a ``Simulation.state_dict()``: ndarrays go to the .npz members, the rest to the JSON
+    ``meta`` member (in the order of the state dict: the file keys and their order are those of format 1)."""
+    meta = {k: v for k, v in state.items() if not isinstance(v, np.ndarray)}
+    arrays = {k: v for k, v in state.items() if isinstance(v, np.ndarray)}
+    return meta, arrays
+
+
 def save_checkpoint(sim, path=None) -> Path:
-    """Write the run state of ``sim`` atomically (temporary file, fsync, rename)."""
+    """Write ``sim.state_dict()`` atomically (temporary file, fsync, rename)."""
     path = Path(path) if path is not None else sim.run_dir / CHECKPOINT_NAME
-    s = sim.state
-    pi, pj, spring = sim.dem.neighbors.contact_history()
-    meta = {
-        "format": CHECKPOINT_FORMAT, "fingerprint": scene_fingerprint(sim.scene), "step": sim.step,
-        "time": sim.time, "last_boundary_step": sim.last_boundary_step, "t_steady": sim.t_steady,
-        "warned": sorted(sim.warned), "wall_seconds": sim.wall_seconds(), "dem_seconds": sim.dem_seconds,
-        "fluid_seconds": sim.fluid_seconds, "coupling_seconds": sim.coupling_seconds,
-        "schedules": {name: getattr(sim, name).next_time for name in
-                      ("timeseries_schedule", "snapshot_schedule", "fluid_schedule", "steady_schedule")},
-        "counts": sim.writer.counts() if sim.writer is not None else None,
-        "n_particles": s.n,
-        "dissipation_sums": list(sim.dissipation_sums),
-        "top_wall_contacts": int(sim.dem.top_wall_contacts), "z_max_reached": float(sim.z_max_reached),
-    }
-    arrays = {"position": s.position, "velocity": s.velocity, "omega": s.omega, "force": s.force,
-              "torque": s.torque, "radius": s.radius, "fixed": s.fixed, "wall_spring": sim.dem.wall_spring,
-              "history_i": pi, "history_j": pj, "history_spring": spring}
-    for name in TIMESERIES:
-        arrays["series_" + name] = np.asarray(sim.series[name], dtype=np.float64)
-    if sim.fluid is not None:
-        p = sim.fluid_profile
-        arrays.update({"profile_z": p.z, "profile_u": p.u, "profile_l_m": p.l_m, "profile_tau_f": p.tau_f,
-                       "profile_phi": p.phi, "last_drag_force_density": sim.last_drag_force_density})
-        meta["profile_iterations"] = int(p.iterations)
-        meta["profile_residual"] = float(p.residual)
-        for key, value in sim.fluid.state_dict().items():
-            arrays["fluid_state_" + key] = np.asarray(value)
-        if sim.fluid_velocity_xz is not None:  # x-z channel: the u(x, z) the grains feel
-            arrays["fluid_velocity_xz"] = sim.fluid_velocity_xz
-        if getattr(sim, "feeds_added_mass", False):  # the smoothed added-mass reaction (a running mean)
-            arrays["added_mass_source"] = sim.added_mass_source
-    if getattr(sim, "profile_sums", None) is not None:
-        arrays.update(sim.profile_sums.state_dict())
+    state, arrays = split_state(sim.state_dict())
+    meta = {"format": CHECKPOINT_FORMAT, "fingerprint": scene_fingerprint(sim.scene), **state}
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
     with open(tmp, "wb") as fh:
         np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
@@ -178,40 +157,6 @@ def _restore(sim, meta: dict, arrays: dict) -> None:
     s = sim.state
     if meta["n_particles"] != s.n or not np.array_equal(arrays["radius"], s.radius):
         raise CheckpointError("the checkpoint's grains differ from this scene's bed")
-    for name in ("position", "velocity", "omega", "force", "torque"):
-        getattr(s, name)[:] = arrays[name]
-    sim.dem.wall_spring[:] = arrays["wall_spring"]
-    sim.dem.neighbors.build(s)
-    sim.dem.neighbors.spring[:] = 0.0
-    sim.dem.neighbors.load_contact_history(arrays["history_i"], arrays["history_j"], arrays["history_spring"])
-    sim.step = int(meta["step"])
-    sim.time = float(meta["time"])
-    sim.last_boundary_step = int(meta["last_boundary_step"])
-    sim.t_steady = meta["t_steady"]
-    sim.warned = set(meta["warned"])
-    sim.wall_elapsed_before = float(meta["wall_seconds"])
-    sim.dem_seconds = float(meta["dem_seconds"])
-    sim.fluid_seconds = float(meta["fluid_seconds"])
-    sim.coupling_seconds = float(meta["coupling_seconds"])
-    for name, next_time in meta["schedules"].items():
-        getattr(sim, name).next_time = float("inf") if next_time is None else float(next_time)
-    sim.series = {name: list(arrays["series_" + name]) for name in TIMESERIES}
-    sim.dissipation_sums = [float(meta["dissipation_sums"][0]), float(meta["dissipation_sums"][1]),
-                            int(meta["dissipation_sums"][2])]
-    sim.dem.top_wall_contacts = int(meta.get("top_wall_contacts", 0))  # absent in checkpoints before issue 10
-    sim.z_max_reached = float(meta.get("z_max_reached", sim.z_max_reached))
-    if getattr(sim, "profile_sums", None) is not None:
-        sim.profile_sums.load_state_dict(arrays, sim.time)
-    if sim.fluid is not None:
-        sim.fluid_profile = FluidProfile(z=arrays["profile_z"], u=arrays["profile_u"], l_m=arrays["profile_l_m"],
-                                         tau_f=arrays["profile_tau_f"], phi=arrays["profile_phi"],
-                                         iterations=int(meta["profile_iterations"]),
-                                         residual=float(meta["profile_residual"]))
-        sim.last_drag_force_density = arrays["last_drag_force_density"]
-        if "fluid_velocity_xz" in arrays:
-            sim.fluid_velocity_xz = np.ascontiguousarray(arrays["fluid_velocity_xz"])
-        if "added_mass_source" in arrays and getattr(sim, "feeds_added_mass", False):
-            sim.added_mass_source[:] = arrays["added_mass_source"]
-            sim.last_added_mass_force_density = sim.added_mass_source.mean(axis=0)
-        sim.fluid.load_state_dict({k[len("fluid_state_"):]: v for k, v in arrays.items()
-                                   if k.startswith("fluid_state_")})
+    state = {k: v for k, v in meta.items() if k not in ("format", "fingerprint")}
+    state.update(arrays)
+    sim.load_state_dict(state)

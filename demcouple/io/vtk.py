@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from demcouple.schedules import Callback
+
 __all__ = [
     "BYTES_PER_GRAIN",
     "PARTICLE_ARRAYS",
@@ -394,6 +396,15 @@ class VTKWriter:
     def is_due(self, t: float) -> bool:
         """True at t = 0 and once per multiple of ``interval`` (the first step at or after it)."""
         return t >= (self._next_k - 1e-9) * self.interval
+
+    def due(self, sim: Any) -> bool:
+        """The frame schedule as a schedule of demcouple/schedules.py: ``is_due(sim.time)`` (the next frame
+        moves on in ``write``; on resume it starts from ``resume_time``, so checkpoints need not hold it)."""
+        return self.is_due(float(sim.time))
+
+    def callback(self) -> Callback:
+        """This writer as a plug-in of ``Simulation``: ``write`` on the frame schedule ``due``."""
+        return Callback(self.write, self.due, name="vtk")
 
     def write(self, sim: Any) -> None:
         """Write one frame of ``sim`` (grains always, the fluid profile when ``sim.fluid_profile``)."""

@@ -321,3 +321,30 @@ def test_save_load_restore_in_process(half, tmp_path):
         m_a, m_b = json.loads(str(a["meta"])), json.loads(str(b["meta"]))
     for key in META_KEYS:
         assert m_b[key] == m_a[key], key
+
+
+# the checkpoint file of format 1 as written at 16b7c87 (before Simulation.state_dict, issue 11) for this scene:
+# its meta keys and array members, in order. Keeping them keeps old checkpoints resumable (a 16b7c87 checkpoint of
+# this scene at T_HALF, resumed by the state_dict code to T_END, was checked bit-identical to 16b7c87's own run).
+FORMAT_1_META = ("format", "fingerprint", "step", "time", "last_boundary_step", "t_steady", "warned",
+                 "wall_seconds", "dem_seconds", "fluid_seconds", "coupling_seconds", "schedules", "counts",
+                 "n_particles", "dissipation_sums", "top_wall_contacts", "z_max_reached", "profile_iterations",
+                 "profile_residual")
+FORMAT_1_ARRAYS = ("position", "velocity", "omega", "force", "torque", "radius", "fixed", "wall_spring",
+                   "history_i", "history_j", "history_spring", "series_t", "series_kinetic_energy",
+                   "series_momentum_x_per_area", "series_n_contacts", "series_Q", "series_M", "series_Q_star",
+                   "series_M_star", "series_max_overlap", "series_z_bed", "series_n_top_grains", "series_D_c_star",
+                   "series_D_d_star", "profile_z", "profile_u", "profile_l_m", "profile_tau_f", "profile_phi",
+                   "last_drag_force_density", "fluid_state_u", "fluid_state_z_faces", "added_mass_source",
+                   "profile_sums", "profile_edges", "profile_counters")
+
+
+def test_checkpoint_file_keeps_the_format_1_keys(half):
+    """save_checkpoint writes Simulation.state_dict() under the keys (and in the order) of the checkpoints written
+    before it, with the same schedule names, so that those checkpoints still load and resume."""
+    with np.load(half / CHECKPOINT_NAME) as f:
+        meta = json.loads(str(f["meta"]))
+        assert tuple(f.files) == ("meta", *FORMAT_1_ARRAYS)
+    assert tuple(meta) == FORMAT_1_META
+    assert set(meta["schedules"]) == {"timeseries_schedule", "snapshot_schedule", "fluid_schedule",
+                                      "steady_schedule"}
