@@ -45,7 +45,8 @@ def analyze(run_dirs: Sequence, out_dir, *, echo: Callable[[str], None] | None =
     and for the fit (the CLI prints them). Raises ``AnalysisInputError`` for a run folder that cannot be read
     or a ``start`` list of the wrong length.
 
-    Returns ``{"out": Path, "runs": {name: {"run_dir", "dir", "transport" (transport.json's dict), "files"}},
+    Returns ``{"out": Path, "runs": {name: {"run_dir", "dir", "result" (the TransportResult, NaN where
+    transport.json has null), "transport" (transport.json's dict), "files"}},
     "left_out": [names below min_q_star], "fit": path of fit.json or None, "fit_error": why there is no fit
     (None when there is one or fewer than 3 runs), "figures": [paths], "report": path of report.md or None}``.
     """
@@ -92,7 +93,8 @@ def analyze(run_dirs: Sequence, out_dir, *, echo: Callable[[str], None] | None =
             files.append(d / "profiles_onthefly.csv")
         _write_split_csv(split, res, d / "dissipation_split.csv")
         files.append(d / "dissipation_split.csv")
-        written["runs"][name] = {"run_dir": Path(rd), "dir": d, "transport": res.to_dict(), "files": files}
+        written["runs"][name] = {"run_dir": Path(rd), "dir": d, "result": res, "transport": res.to_dict(),
+                                 "files": files}
         results.append(res)
         profiles.append(prof)
         splits.append(split)
@@ -123,7 +125,7 @@ def analyze(run_dirs: Sequence, out_dir, *, echo: Callable[[str], None] | None =
             r = with_split(r, sp, r.z_r + g.zc_offset)
             (out / name / "transport.json").write_text(json.dumps(r.to_dict(), indent=2))
             _write_split_csv(sp, r, out / name / "dissipation_split.csv")
-            written["runs"][name]["transport"] = r.to_dict()
+            written["runs"][name].update(result=r, transport=r.to_dict())
             new.append(r)
         results = new
     write_fit_json(fit, out / "fit.json")
