@@ -20,9 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from demcouple.bed import prepare_bed
-from demcouple.scene import load_scene
-from demcouple.simulation import Simulation, make_state
+from demcouple import api
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,12 +29,12 @@ def measure(example: str, length: float, duration: float, bed_cache: str) -> dic
     overrides = [f"domain.length={length}", f"run.duration={duration}", f"run.bed_cache={bed_cache}",
                  "run.snapshot_interval=0", "run.vtk_interval=0", "run.fluid_output_interval=0",
                  "run.checkpoint_interval=0"]
-    scene = load_scene(ROOT / "examples" / f"{example}.toml", overrides)
+    scene = api.load_scene(ROOT / "examples" / f"{example}.toml", overrides)
     t0 = time.perf_counter()
-    bed, _, reused = prepare_bed(scene)
-    settle = time.perf_counter() - t0
+    bed = api.settle(scene)
+    settle, reused = time.perf_counter() - t0, bed.reused
     with tempfile.TemporaryDirectory() as d:
-        sim = Simulation(scene, make_state(scene, bed), d)
+        sim = api.prepare(scene, d, bed=bed)
         per_step = {"s": 0.0}
         apply = sim._apply_fluid_forces
 

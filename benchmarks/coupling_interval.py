@@ -15,9 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from demcouple.bed import prepare_bed
-from demcouple.scene import load_scene
-from demcouple.simulation import Simulation, make_state
+from demcouple import api
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,18 +29,11 @@ def main() -> None:
     print(f"{'n':>5} {'Q*':>8} {'err':>7} {'M*':>8} {'err':>7} {'steady':>6} {'wall s':>8} {'fluid s':>8}")
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.intervals:
-            scene = load_scene(ROOT / "examples" / "fluvial.toml", [
+            scene = api.load_scene(ROOT / "examples" / "fluvial.toml", [
                 f"domain.length={args.length}", f"run.duration={args.duration}", f"fluid.coupling_interval={n}",
                 f"run.bed_cache={tmp}/beds", "run.vtk_interval=0", "run.snapshot_interval=0"])
-            bed, _, _ = prepare_bed(scene)
-            run_dir = Path(tmp) / f"n{n}"
-            run_dir.mkdir()
-            sim = Simulation(scene, make_state(scene, bed), run_dir)
-            t0 = time.perf_counter()
-            sim.run()
-            wall = time.perf_counter() - t0
-            s = sim.summary()
-            sim.close()
+            s = api.run(scene, Path(tmp) / f"n{n}", progress=False)  # what summary.json holds
+            wall = s["wall_seconds"]
             print(f"{n:5d} {s['Q_star']:8.4f} {s['Q_star_err']:7.4f} {s['M_star']:8.4f} {s['M_star_err']:7.4f} "
                   f"{str(s['steady']):>6} {wall:8.1f} {s['fluid_seconds']:8.2f}")
 

@@ -26,27 +26,24 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from demcouple.bed import prepare_bed  # noqa: E402
-from demcouple.scene import load_scene  # noqa: E402
+from demcouple import api  # noqa: E402
 from demcouple.coupling.averaging import deposit_to_columns  # noqa: E402
 from demcouple.coupling.backends import BuiltinFluid, _scene_grid  # noqa: E402
 from demcouple.coupling.openfoam import OpenFOAMFluid, resample_faces  # noqa: E402
 from demcouple.fluid.mixing_length import MixingLengthColumn  # noqa: E402
-from demcouple.simulation import Simulation, make_state  # noqa: E402
 
 NX, N_CELLS, INTERVAL = 25, 60, 500
 
 
 def capture(spin_up: float, workdir: Path):
     """Per-column (phi, f, B) of one coupling interval of a built-in run, the profile the grains felt, faces."""
-    scene = load_scene(ROOT / "examples" / "bump_2d.toml",
+    scene = api.load_scene(ROOT / "examples" / "bump_2d.toml",
                        ["run.vtk_interval=0", "fluid.openfoam.bed_profile=", "fluid.backend=builtin",
                         "fluid.openfoam.dims=1", f"fluid.coupling_interval={INTERVAL}"])
-    bed, _, _ = prepare_bed(scene)
     faces = resample_faces(_scene_grid(scene), N_CELLS)
     ph = scene.physics
     fluid = BuiltinFluid.from_parameters(ph.rho_f, ph.nu, ph.tau, faces)
-    sim = Simulation(scene, make_state(scene, bed), workdir, fluid=fluid)
+    sim = api.prepare(scene, workdir, fluid=fluid)
     sim.run(spin_up)
     felt = sim.fluid_profile.u.copy()
     acc = [np.zeros((NX, N_CELLS)) for _ in range(3)]

@@ -25,19 +25,16 @@ sys.path.insert(0, str(ROOT / "tests" / "coupling"))
 def realisation(backend, k, duration, bed_cache):
     from test_openfoam import COUPLED_SCENE, STEADY_FROM
 
-    from demcouple.bed import prepare_bed
-    from demcouple.scene import scene_from_dict
-    from demcouple.simulation import Simulation, make_state
+    from demcouple import api
     from demcouple.diagnostics.steady_averages import block_average
 
     d = copy.deepcopy(COUPLED_SCENE)
     d["fluid"]["backend"] = backend
     d["run"]["bed_cache"] = str(bed_cache)
     d["run"]["duration"] = float(duration)
-    scene = scene_from_dict(d)
-    bed, _, _ = prepare_bed(scene)
+    scene = api.load_scene(d)
     with tempfile.TemporaryDirectory() as tmp:
-        sim = Simulation(scene, make_state(scene, bed), tmp)
+        sim = api.prepare(scene, tmp)
         solve = sim.fluid.solve
         factor = 1.0 + 1e-12 * k
 

@@ -19,20 +19,17 @@ from pathlib import Path
 
 import numpy as np
 
-from demcouple.bed import prepare_bed
-from demcouple.scene import load_scene
+from demcouple import api
 from demcouple.diagnostics.box_profiles import ProfileSums, accumulate_profile_sums, profile_edges
-from demcouple.simulation import Simulation, make_state
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def cost(length: float, bed_cache: str) -> str:
-    scene = load_scene(ROOT / "examples/fluvial.toml", [f"domain.length={length}", "physics.Theta=0.2",
-                                                        "run.vtk_interval=0", "run.snapshot_interval=0",
-                                                        f"run.bed_cache={bed_cache}", "run.profile_every=0"])
-    bed, _, _ = prepare_bed(scene)
-    sim = Simulation(scene, make_state(scene, bed), tempfile.mkdtemp())
+    scene = api.load_scene(ROOT / "examples/fluvial.toml", [f"domain.length={length}", "physics.Theta=0.2",
+                                                            "run.vtk_interval=0", "run.snapshot_interval=0",
+                                                            f"run.bed_cache={bed_cache}", "run.profile_every=0"])
+    sim = api.prepare(scene, tempfile.mkdtemp())
     sim.run(10.0)  # into transport
     ps = ProfileSums(profile_edges(scene), scene.domain.area, 1, 1.0, sim.state.n, sim.dt)
     step_t, acc_t = [], []
