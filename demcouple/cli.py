@@ -227,6 +227,9 @@ def build_parser() -> argparse.ArgumentParser:
     a.set_defaults(func=None, forward="analyze")
     lw = sub.add_parser("law", help="planetary calculator: Eq. (4) and the classic transport laws", add_help=False)
     lw.set_defaults(func=None, forward="law")
+    from demcouple.sweep.cli import add_parser as add_sweep_parser  # issue 13: demcouple sweep (docs/sweeps.md)
+
+    add_sweep_parser(sub)
     return p
 
 

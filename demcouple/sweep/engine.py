@@ -1,0 +1,349 @@
+"""The sweep engine on Dask distributed: beds first, then the points, ``sweep.csv`` as they finish, the analysis.
+
+``run_sweep(sweep, out_dir)`` lays out ``OUT/points/<name>/`` (ordinary run folders), ``OUT/sweep.csv``
+(``table.py``) and ``OUT/analysis/`` (``postprocess.analyze`` of the finished points). Points whose folder says
+finished are skipped without a cluster; the others go to Dask: a local cluster by default (one worker process per
+core, one thread each, so Numba kernels do not fight), or the scheduler at ``scheduler`` ("tcp://host:port", any
+cluster Dask runs on; the workers must see OUT and the bed cache on a shared file system). One ``prepare_bed`` task
+per distinct ``bed.bed_key`` runs first, the points of that bed after it (the bed cache is written atomically, so
+the points then read it instead of settling it again). A worker that dies mid-point has its point rescheduled by
+Dask on another worker, where it resumes from its checkpoint (or starts afresh when it had none); a point that
+fails is reported with its reason and stops nothing else. Progress (done / running / failed, ETA) goes to
+``progress`` (stderr) one line per change.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import math
+import os
+import shutil
+import sys
+import threading
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+from demcouple.sweep import tasks
+from demcouple.sweep.spec import Sweep, SweepPoint
+from demcouple.sweep.table import TABLE_NAME, read_table, summary_numbers, write_table
+
+__all__ = ["SweepResult", "run_sweep", "default_workers", "POINTS_FOLDER", "ANALYSIS_FOLDER", "RUNNING_FOLDER"]
+
+POINTS_FOLDER = "points"
+ANALYSIS_FOLDER = "analysis"
+RUNNING_FOLDER = ".running"  # <name>.json per point being run: host, pid, worker
+STOP_GRACE = 120.0  # [s] how long an interrupted sweep waits for its running points to checkpoint and stop
+PROGRESS_HEARTBEAT = 60.0  # [s] a progress line at least this often while nothing changes
+
+
+@dataclass
+class SweepResult:
+    """What a sweep did: ``rows`` (point name -> sweep.csv row), the names ``done``, ``failed``, ``skipped``
+    (finished before this invocation), ``interrupted``; ``analysis`` None (not run), True, or the reason it
+    failed."""
+
+    out_dir: Path
+    rows: dict[str, dict] = field(default_factory=dict)
+    done: list[str] = field(default_factory=list)
+    failed: list[str] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)
+    interrupted: list[str] = field(default_factory=list)
+    analysis: Any = None
+
+
+def default_workers() -> int:
+    """One worker per core this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _with_absolute_bed_cache(scene):
+    """A relative run.bed_cache made absolute (the workers may start elsewhere); the trajectory is unchanged."""
+    cache = scene.run.bed_cache
+    if cache and not os.path.isabs(os.path.expanduser(cache)):
+        return scene.replace(run={"bed_cache": str(Path(cache).resolve())})
+    return scene
+
+
+def _bed_group(scene) -> str | None:
+    """The key of the settled bed a point's run starts from (None: run.settle = false, nothing to share)."""
+    if not scene.run.settle:
+        return None
+    from demcouple.bed import bed_key
+
+    text = json.dumps({"key": bed_key(scene), "cache": str(scene.run.bed_cache_path)}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+class _Progress:
+    """Counts and the one-line progress report (thread-safe: Dask events arrive on the client's thread)."""
+
+    def __init__(self, stream: TextIO | None, total: int, n_workers: int, skipped: int):
+        self.stream, self.total, self.n_workers = stream, total, n_workers
+        self.lock = threading.Lock()
+        self.running: dict[str, str] = {}  # point -> worker address
+        self.done = skipped
+        self.failed = 0
+        self.walls: list[float] = []
+        self.last_line = ""
+        self.last_time = 0.0
+
+    def started(self, name: str, worker: str = "") -> None:
+        """A point started on ``worker``: a worker runs one point at a time (one thread), so a point still listed
+        on it has ended (its result may reach the client a moment after this event)."""
+        with self.lock:
+            for other, where in list(self.running.items()):
+                if worker and where == worker:
+                    del self.running[other]
+            self.running[name] = worker
+        self.report()
+
+    def finished(self, name: str, ok: bool, wall: float, run: bool) -> None:
+        with self.lock:
+            self.running.pop(name, None)
+            if ok:
+                self.done += 1
+            else:
+                self.failed += 1
+            if run and math.isfinite(wall):
+                self.walls.append(wall)
+
+    def say(self, text: str) -> None:
+        if self.stream is not None:
+            print(f"sweep: {text}", file=self.stream, flush=True)
+
+    def report(self, force: bool = False) -> None:
+        with self.lock:
+            running = len(self.running)
+            waiting = max(0, self.total - self.done - self.failed - running)
+            line = f"{self.done}/{self.total} done, {running} running, {self.failed} failed, {waiting} waiting"
+            remaining = self.total - self.done - self.failed
+            if self.walls and remaining:
+                width = max(1, min(self.n_workers, remaining))
+                eta = sum(self.walls) / len(self.walls) * remaining / width
+                line += f", ETA {_duration(eta)}"
+            now = time.monotonic()
+            if not force and line == self.last_line and now - self.last_time < PROGRESS_HEARTBEAT:
+                return
+            self.last_line, self.last_time = line, now
+        self.say(line)
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    h, rest = divmod(seconds, 3600)
+    m, s = divmod(rest, 60)
+    return f"{h}:{m:02d}:{s:02d}"
+
+
+def _row(point: SweepPoint, record: dict, previous: dict | None = None) -> dict:
+    row: dict[str, Any] = {"point": point.name, **point.values, "status": record["status"],
+                           "reason": record.get("reason", ""), "wall_s": record.get("wall_s")}
+    if previous and row["wall_s"] is None:  # skipped: the wall time of the invocation that ran it
+        try:
+            row["wall_s"] = float(previous.get("wall_s") or "nan")
+        except ValueError:
+            pass
+    summary = record.get("summary") or {}
+    row["stop_reason"] = summary.get("stop_reason")
+    row.update(summary_numbers(summary))
+    return row
+
+
+def _start_cluster(scheduler: str | None, workers: int | None):
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        return Client(scheduler, timeout="30s"), None
+    cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: int | None = None,
+              analysis: bool = True, progress: TextIO | None = sys.stderr) -> SweepResult:
+    """Run every point of ``sweep`` that is not finished into ``out_dir/points/<name>``; see the module docstring.
+
+    Raises what interrupts it (KeyboardInterrupt, the CLI's signal exception) after asking the running points to
+    stop at a checkpoint and writing sweep.csv.
+    """
+    out = Path(out_dir).resolve()
+    points_dir, running_dir = out / POINTS_FOLDER, out / RUNNING_FOLDER
+    points_dir.mkdir(parents=True, exist_ok=True)
+    shutil.rmtree(running_dir, ignore_errors=True)
+    table = out / TABLE_NAME
+    previous = read_table(table)
+    result = SweepResult(out)
+    points = {p.name: SweepPoint(p.name, p.values, _with_absolute_bed_cache(p.scene)) for p in sweep.points}
+    order = list(points)
+
+    def save() -> None:
+        write_table(table, [result.rows[n] for n in order if n in result.rows], sweep.keys)
+
+    todo: list[str] = []
+    for name, point in points.items():
+        state, why = tasks.point_state(points_dir / name, point.scene)
+        if state == "done":
+            summary = tasks._read_summary(points_dir / name)
+            result.rows[name] = _row(point, {"status": "done", "wall_s": None, "summary": summary},
+                                     previous.get(name))
+            result.skipped.append(name)
+        elif state == "foreign":
+            result.rows[name] = _row(point, {"status": "failed", "reason": why, "wall_s": math.nan,
+                                             "summary": None})
+            result.failed.append(name)
+        else:
+            todo.append(name)
+    save()  # the rows of the points to run come back as they finish
+    client = cluster = None
+    prog = _Progress(progress, len(points), workers or 1, len(result.skipped))
+    prog.failed = len(result.failed)
+    if result.skipped:
+        prog.say(f"{len(result.skipped)} of {len(points)} points already finished (skipped)")
+    for name in result.failed:
+        prog.say(f"FAILED {name}: {result.rows[name]['reason']}")
+    futures: dict[Any, str] = {}
+    try:
+        if todo:
+            client, cluster = _start_cluster(scheduler, workers)
+            prog.n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+            prog.say(f"{len(todo)} points to run on {prog.n_workers} Dask workers "
+                     f"({'local cluster' if cluster is not None else scheduler})")
+
+            def on_event(event) -> None:
+                msg = event[1] if isinstance(event, (tuple, list)) and len(event) == 2 else event
+                if isinstance(msg, dict) and msg.get("event") == "start" and msg.get("point") in points:
+                    prog.started(msg["point"], str(msg.get("worker", "")))
+
+            client.subscribe_topic(tasks.EVENT_TOPIC, on_event)
+            token = uuid.uuid4().hex[:8]
+            beds: dict[str, Any] = {}
+            for name in todo:
+                group = _bed_group(points[name].scene)
+                if group is not None and group not in beds:
+                    beds[group] = client.submit(tasks.prepare_bed, points[name].scene.to_toml(),
+                                                key=f"sweep-bed-{group}-{token}", pure=False)
+            for name in todo:
+                group = _bed_group(points[name].scene)
+                fut = client.submit(tasks.run_point, name, str(points_dir / name), points[name].scene.to_toml(),
+                                    beds.get(group), str(running_dir), key=f"sweep-point-{name}-{token}",
+                                    pure=False)
+                futures[fut] = name
+            prog.report(force=True)
+            _collect(client, futures, points, result, prog, save)
+    except BaseException as exc:
+        if client is not None and futures and not isinstance(exc, Exception):
+            _stop_running(client, futures, points, result, prog, save, getattr(exc, "reason", "SIGINT"))
+        raise
+    finally:
+        save()
+        if client is not None:
+            for fut in futures:
+                fut.release()
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    prog.report(force=True)
+    if analysis:
+        result.analysis = _analyze(sweep, out, result, prog)
+    return result
+
+
+def _record_of(fut) -> dict:
+    if fut.status == "error":
+        exc = fut.exception()
+        reason = tasks.one_line(exc)
+        if type(exc).__name__ == "KilledWorker":
+            reason = f"the workers running it died repeatedly ({reason})"
+        return {"status": "failed", "reason": reason, "wall_s": math.nan, "summary": None}
+    if fut.status == "cancelled":
+        return {"status": "failed", "reason": "cancelled", "wall_s": math.nan, "summary": None}
+    return fut.result()
+
+
+def _take(fut, futures, points, result, prog, save) -> None:
+    name = futures[fut]
+    record = _record_of(fut)
+    if record.get("summary") is None:
+        record["summary"] = tasks._read_summary(result.out_dir / POINTS_FOLDER / name)
+    result.rows[name] = _row(points[name], record)
+    status = record["status"]
+    {"done": result.done, "interrupted": result.interrupted}.get(status, result.failed).append(name)
+    prog.finished(name, status == "done", record.get("wall_s", math.nan), status == "done")
+    save()
+    if status == "done":
+        s = record.get("summary") or {}
+        q = s.get("Q_star")
+        q_text = f"Q* = {q:.4g}, " if isinstance(q, (int, float)) else ""
+        prog.say(f"done {name} ({q_text}{_duration(record.get('wall_s') or 0.0)})")
+    else:
+        prog.say(f"{'FAILED' if status == 'failed' else status} {name}: {record.get('reason', '')}")
+    prog.report()
+
+
+def _collect(client, futures, points, result, prog, save) -> None:
+    from distributed import wait
+
+    pending = set(futures)
+    while pending:
+        try:
+            done, pending = wait(pending, timeout=2.0, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            done = set()
+        for fut in done:
+            _take(fut, futures, points, result, prog, save)
+        if not done:
+            try:
+                prog.n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+            except Exception:  # progress only
+                pass
+            prog.report()
+
+
+def _stop_running(client, futures, points, result, prog, save, reason: str) -> None:
+    """Ask every worker's running point to stop at a checkpoint; take what comes back within STOP_GRACE."""
+    from distributed import wait
+
+    prog.say(f"interrupted ({reason}): asking the running points to stop at a checkpoint (run the sweep again to "
+             "resume them)")
+    pending = [f for f in futures if not f.done()]
+    with prog.lock:
+        running = [f for f in pending if futures[f] in prog.running]
+    try:
+        client.cancel([f for f in pending if f not in running])  # queued points do not start
+        client.run(tasks.request_stop, reason, wait=True)
+        wait(running, timeout=STOP_GRACE)
+    except TimeoutError:
+        pass
+    except BaseException:  # a second signal, or the cluster is gone: leave at once
+        return
+    done = [f for f in running if f.done()]
+    for fut in done:
+        if fut.status == "finished":
+            _take(fut, futures, points, result, prog, save)
+
+
+def _analyze(sweep: Sweep, out: Path, result: SweepResult, prog: _Progress):
+    """``postprocess.analyze`` of the finished points into OUT/analysis (True, or the reason it failed)."""
+    finished = [out / POINTS_FOLDER / n for n in (p.name for p in sweep.points)
+                if result.rows.get(n, {}).get("status") == "done"]
+    if not finished:
+        prog.say("no finished point: no analysis")
+        return "no finished point"
+    target = out / ANALYSIS_FOLDER
+    prog.say(f"analysis of {len(finished)} finished points -> {target}")
+    try:
+        from postprocess import analyze
+
+        analyze([str(p) for p in finished], str(target), echo=prog.say)
+    except Exception as exc:
+        reason = tasks.one_line(exc)
+        prog.say(f"analysis failed: {reason}")
+        return reason
+    return True

@@ -1,0 +1,209 @@
+"""What a Dask worker runs for a sweep: prepare one settled bed (``prepare_bed``), run one point (``run_point``).
+
+Module-level functions, sent to the workers by reference (the workers import demcouple). Each returns a plain
+record instead of raising, so that a failing point is reported with its reason and stops nothing else. A point's
+run folder is an ordinary run folder (``demcouple.run``); ``point_state`` decides what a folder needs: nothing
+(finished), ``resume`` from its checkpoint, or a ``fresh`` start.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10 only
+    import tomli as tomllib
+
+__all__ = ["FINISHED_REASONS", "EVENT_TOPIC", "point_state", "finished", "prepare_bed", "run_point",
+           "request_stop", "scene_from_toml", "one_line"]
+
+# summary.json stop_reason of a run that is finished ("duration" only once t_end reaches the scene's duration)
+FINISHED_REASONS = ("duration", "target_rel_error", "max_wall_time")
+EVENT_TOPIC = "demcouple-sweep"  # Dask event topic of the "a point started on a worker" messages
+CHECKPOINTS = ("checkpoint.npz", "checkpoint.prev.npz")
+
+_current_stop = None  # the StopRequest of the point this worker process runs now (request_stop)
+
+
+def one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def scene_from_toml(text: str):
+    """The Scene of a resolved scene TOML text (``Scene.to_toml``): the form in which points travel."""
+    from demcouple.scene import scene_from_dict
+
+    return scene_from_dict(tomllib.loads(text))
+
+
+def _read_summary(run_dir: Path) -> dict | None:
+    from demcouple.io.summary import read_summary_json
+
+    try:
+        return read_summary_json(run_dir / "summary.json")
+    except (OSError, ValueError):
+        return None
+
+
+def finished(summary: dict | None, scene) -> bool:
+    """Whether a run folder's summary says its run is finished for ``scene`` (a longer run.duration than the run
+    reached means it is not: it resumes)."""
+    if not summary:
+        return False
+    reason = summary.get("stop_reason")
+    if reason == "duration":
+        t_end = summary.get("t_end")
+        duration = scene.run.duration
+        return isinstance(t_end, (int, float)) and t_end >= duration - 1e-9 * duration
+    return reason in FINISHED_REASONS
+
+
+def _flat(d: dict, prefix: str = "") -> dict[str, Any]:
+    out = {}
+    for key, value in d.items():
+        name = f"{prefix}.{key}" if prefix else str(key)
+        if isinstance(value, dict):
+            out.update(_flat(value, name))
+        else:
+            out[name] = value
+    return out
+
+
+def _scene_difference(old, new) -> str | None:
+    """The first key outside [run] in which two scenes differ, as 'key = old there, new here', else None."""
+    a, b = old.to_dict(), new.to_dict()
+    for d in (a, b):
+        d.pop("run", None)
+        d.pop("resolved", None)
+    fa, fb = _flat(a), _flat(b)
+    for key in list(fb) + [k for k in fa if k not in fb]:
+        if fa.get(key, "(absent)") != fb.get(key, "(absent)"):
+            return f"{key} = {fa.get(key, '(absent)')!r} there, {fb.get(key, '(absent)')!r} in the sweep"
+    return None
+
+
+def point_state(run_dir, scene) -> tuple[str, str]:
+    """What a point's folder needs: ("done" | "resume" | "fresh" | "foreign", why).
+
+    done: summary.json says the run finished (``finished``); resume: a checkpoint is there; fresh: no run, or one
+    killed before its first checkpoint (its outputs are replaced); foreign: the folder holds a run of another scene
+    (a key outside [run] differs: it is left alone and the point fails with the key named).
+    """
+    from demcouple import load_scene
+    from demcouple.scene import SceneError
+
+    run_dir = Path(run_dir)
+    resolved = run_dir / "scene.resolved.toml"
+    if not resolved.exists():
+        return "fresh", ""
+    try:
+        old = load_scene(resolved)
+    except SceneError as exc:
+        return "foreign", f"{resolved} cannot be read as a scene ({exc}): remove the folder or choose another --out"
+    diff = _scene_difference(old, scene)
+    if diff:
+        return "foreign", (f"{run_dir} holds a run of another scene ({diff}): remove the folder or choose another "
+                           f"--out")
+    if finished(_read_summary(run_dir), scene):
+        return "done", ""
+    if any((run_dir / name).exists() for name in CHECKPOINTS):
+        return "resume", ""
+    return "fresh", ""
+
+
+def prepare_bed(scene_toml: str) -> dict:
+    """Settle (or find in the cache) the bed of a scene, once for every point that shares its ``bed_key``.
+
+    Returns {"ok": True, "cache": path, "reused": bool, "wall_s": ...} or {"ok": False, "reason": one line}.
+    """
+    t0 = time.monotonic()
+    try:
+        from demcouple.bed import prepare_bed as _prepare_bed
+
+        _bed, cache, reused = _prepare_bed(scene_from_toml(scene_toml))
+        return {"ok": True, "cache": str(cache), "reused": bool(reused), "wall_s": time.monotonic() - t0}
+    except Exception as exc:
+        return {"ok": False, "reason": one_line(exc), "wall_s": time.monotonic() - t0}
+
+
+def _announce(name: str) -> str:
+    """Tell the sweep that ``name`` started (a Dask event); returns the worker's address ("" outside Dask)."""
+    try:
+        from distributed import get_worker
+
+        worker = get_worker()
+    except (ImportError, ValueError):
+        return ""
+    try:
+        worker.log_event(EVENT_TOPIC, {"event": "start", "point": name, "worker": worker.address})
+    except Exception:  # progress only: never fail a point for it
+        pass
+    return worker.address
+
+
+def run_point(name: str, run_dir: str, scene_toml: str, bed: dict | None = None,
+              running_dir: str | None = None) -> dict:
+    """Run one point into its folder: skip it if finished, resume it from its checkpoint, or start it afresh.
+
+    ``bed``: the record of the ``prepare_bed`` task of the point's bed (None: none was needed). While it runs,
+    ``running_dir/<name>.json`` says where (host, pid, worker). Returns a record: point, status ("done",
+    "failed", "interrupted"), reason, action ("done", "resume", "fresh", "foreign"), summary (summary.json or
+    None), wall_s (this task's wall time [s]), worker.
+    """
+    global _current_stop
+    t0 = time.monotonic()
+    run_dir = Path(run_dir)
+    record: dict[str, Any] = {"point": name, "status": "failed", "reason": "", "action": "", "summary": None,
+                              "wall_s": math.nan, "worker": ""}
+    marker = Path(running_dir) / f"{name}.json" if running_dir else None
+    try:
+        record["worker"] = _announce(name)
+        if marker is not None:
+            marker.parent.mkdir(parents=True, exist_ok=True)
+            marker.write_text(json.dumps({"point": name, "host": socket.gethostname(), "pid": os.getpid(),
+                                          "worker": record["worker"], "started": time.time()}))
+        if bed is not None and not bed.get("ok", False):
+            record["reason"] = f"bed preparation failed: {bed.get('reason', '?')}"
+            return record
+        import demcouple
+
+        scene = scene_from_toml(scene_toml)
+        state, why = point_state(run_dir, scene)
+        record["action"] = state
+        if state == "foreign":
+            record["reason"] = why
+            return record
+        if state != "done":
+            stop = _current_stop = demcouple.StopRequest()
+            demcouple.run(scene, run_dir, resume=(state == "resume"), progress=False, force=True, stop=stop)
+        record["status"] = "done"
+    except Exception as exc:
+        if type(exc).__name__ == "RunInterrupted":
+            record["status"] = "interrupted"
+            record["reason"] = f"{one_line(exc)}; run the sweep again to resume it"
+        else:
+            record["reason"] = one_line(exc)
+    finally:
+        _current_stop = None
+        if marker is not None:
+            marker.unlink(missing_ok=True)
+        record["summary"] = _read_summary(run_dir)
+        record["wall_s"] = time.monotonic() - t0
+    return record
+
+
+def request_stop(reason: str = "SIGINT") -> bool:
+    """Ask the point this worker process runs to stop at its next step with a checkpoint (``Client.run``)."""
+    stop = _current_stop
+    if stop is None:
+        return False
+    stop.request(reason)
+    return True
