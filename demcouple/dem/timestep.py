@@ -1,73 +1,10 @@
-"""Contact time and time-step bounds of the linear spring-dashpot law (no Numba; used by config and owners)."""
-import math
+"""The contact-time closed forms under their DEM path (no Numba): defined once in ``demcouple.contact_time``.
 
+The scene validates the time step with them without importing the DEM, so they live below both; this module
+keeps ``demcouple.dem.timestep.X`` working for the DEM owners, tests, benchmarks and user scripts.
+"""
+from demcouple.contact_time import (auto_timestep, contact_time, damping_ratio, overlap_limited_stiffness,
+                                    smallest_pair_mass, stability_limit, tangential_stability_limit)
 
-def damping_ratio(restitution: float) -> float:
-    """Damping ratio zeta of a linear spring-dashpot giving normal restitution e.
-
-    e = exp(-pi zeta / sqrt(1 - zeta^2))  =>  zeta = -ln e / sqrt(pi^2 + ln^2 e).
-    """
-    if restitution >= 1.0:
-        return 0.0
-    log_e = math.log(restitution)
-    return -log_e / math.sqrt(math.pi**2 + log_e**2)
-
-
-def smallest_pair_mass(polydispersity: float) -> float:
-    """Reduced mass [rho_p d^3] of two of the smallest grains, diameter (1 - p) d."""
-    diameter_min = 1.0 - polydispersity
-    return 0.5 * math.pi / 6.0 * diameter_min**3
-
-
-def contact_time(stiffness: float, restitution: float, reduced_mass: float) -> float:
-    """Half period t_c = pi / omega_d [sqrt(d/g~)], omega_d = omega_0 sqrt(1 - zeta^2): the usual contact-time
-    scale for choosing dt (the clipped contact ends slightly earlier, when the force vanishes)."""
-    omega_0 = math.sqrt(stiffness / reduced_mass)
-    zeta = damping_ratio(restitution)
-    return math.pi / (omega_0 * math.sqrt(1.0 - zeta**2))
-
-
-def stability_limit(stiffness: float, restitution: float, reduced_mass: float) -> float:
-    """Largest stable dt [sqrt(d/g~)] of the integrator for a damped linear spring.
-
-    The dashpot sees the predicted velocity v + dt a(t) (dem/integrators.py); the amplification polynomial
-    lambda^3 - (2 - h^2 - 3 h zeta) lambda^2 + (1 - 4 h zeta) lambda - h zeta, h = omega_0 dt, has a root
-    crossing -1 at h = 2 (sqrt(1 + 4 zeta^2) - 2 zeta) (2/omega_0 undamped).
-    """
-    omega_0 = math.sqrt(stiffness / reduced_mass)
-    zeta = damping_ratio(restitution)
-    return 2.0 * (math.sqrt(1.0 + 4.0 * zeta**2) - 2.0 * zeta) / omega_0
-
-
-def tangential_stability_limit(tangential_stiffness: float, restitution: float, reduced_mass: float,
-                               added_mass_ratio: float = 0.0) -> float:
-    """Largest stable dt [sqrt(d/g~)] of the Cundall-Strack tangential spring of a sticking pair of spheres.
-
-    The contact point moves tangentially with the grains' translation and spin: for spheres (I = 2/5 m r^2) its
-    inverse mass is 1/(m_ij (1 + c)) + 5/(2 m_ij), with m_ij the reduced grain mass and c the added-mass ratio
-    C_a/s of the translation only, so omega_t = sqrt(k_t (1/(1 + c) + 5/2)/m_ij). The dashpot
-    gamma_t = 2 zeta sqrt(k_t m_ij (1 + c)) (contact_kernels) then has the damping ratio
-    zeta_t = zeta sqrt(1 + 5 (1 + c)/2). The spring is advanced as xi += dt v_pred with the predicted velocity
-    v + dt a (contact_laws.tangential_force), whose amplification polynomial crosses lambda = -1 at
-    h^2 + 4 zeta_t h - 2 = 0, h = omega_t dt: h_t = sqrt(2 + 4 zeta_t^2) - 2 zeta_t (sqrt(2) undamped, against 2
-    for the normal spring, whose overlap follows the positions). With k_t/k_n = 2/7 omega_t = omega_0, so this
-    limit is the smaller one.
-    """
-    inverse_mass_ratio = 1.0 / (1.0 + added_mass_ratio) + 2.5
-    omega_t = math.sqrt(tangential_stiffness * inverse_mass_ratio / reduced_mass)
-    zeta_t = damping_ratio(restitution) * math.sqrt((1.0 + added_mass_ratio) * inverse_mass_ratio)
-    return (math.sqrt(2.0 + 4.0 * zeta_t**2) - 2.0 * zeta_t) / omega_t
-
-
-def auto_timestep(stiffness: float, restitution: float, polydispersity: float, fraction: float) -> float:
-    """dt = fraction * t_c of the smallest binary pair [sqrt(d/g~)]."""
-    return fraction * contact_time(stiffness, restitution, smallest_pair_mass(polydispersity))
-
-
-def overlap_limited_stiffness(impact_speed: float, polydispersity: float, overlap: float) -> float:
-    """k_n [rho_p g~ d^2] for which the largest grain hitting a fixed one at impact_speed overlaps by ``overlap``.
-
-    Undamped bound: delta_max = v sqrt(m/k_n)  =>  k_n = m (v/delta)^2, m = pi (1 + p)^3 / 6.
-    """
-    mass_max = math.pi / 6.0 * (1.0 + polydispersity) ** 3
-    return mass_max * (impact_speed / overlap) ** 2
+__all__ = ["damping_ratio", "smallest_pair_mass", "contact_time", "stability_limit", "tangential_stability_limit",
+           "auto_timestep", "overlap_limited_stiffness"]

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from demcouple.dem.system import ContactParameters, DEMSystem
-from demcouple.dem.timestep import (auto_timestep, contact_time, damping_ratio, stability_limit,
-                                     tangential_stability_limit)
+from demcouple.contact_time import (auto_timestep, contact_time, damping_ratio, stability_limit,
+                                    tangential_stability_limit)
 from demcouple.state import Box, ParticleState
 
 K_N = 5000.0 * math.pi / 6.0

@@ -1,0 +1,29 @@
+"""Old run folders: the keys added to the scene after run folders were written, and what they held then."""
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping
+from typing import Any
+
+# Keys added after run folders were written, with the value every older run used (issue 11: the Picard
+# options of the OpenFOAM backend). ``without_later_defaults`` drops them from a ``to_dict`` where they hold
+# that value, so that what identifies a trajectory (io.checkpoint.scene_fingerprint) of an old run folder is
+# unchanged and ``--resume`` of it still matches its checkpoint.
+LATER_KEYS: dict[tuple[str, ...], Any] = {
+    ("fluid", "openfoam", "picard_max"): 30,
+    ("fluid", "openfoam", "picard_tolerance"): 1e-7,
+    ("fluid", "openfoam", "predictor"): "newton",
+}
+
+
+def without_later_defaults(d: Mapping[str, Any]) -> dict[str, Any]:
+    """A deep copy of a scene dict (``Scene.to_dict``) without the ``LATER_KEYS`` that hold their old value."""
+    out = copy.deepcopy(dict(d))
+    for path, old in LATER_KEYS.items():
+        node = out
+        for part in path[:-1]:
+            node = node.get(part) if isinstance(node, Mapping) else None
+        if isinstance(node, dict) and path[-1] in node and node[path[-1]] == old \
+                and type(node[path[-1]]) is type(old):
+            del node[path[-1]]
+    return out

@@ -1,0 +1,101 @@
+"""The ``[fluid]`` section and its nested ``[fluid.openfoam]`` table: backend, coupling interval, vertical
+grid, closure constants, and the options of the OpenFOAM backend."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+from demcouple import constants as C
+from demcouple.scene.validation import _choice, _err, _range, _Section
+
+
+@dataclass(frozen=True, kw_only=True)
+class OpenFOAMOptions(_Section):
+    """Options of the OpenFOAM backend (``fluid.backend = "openfoam"``); ignored otherwise."""
+
+    _name: ClassVar[str] = "fluid.openfoam"
+
+    dims: int = 1  # 1 = column, 2 = x-z plane
+    n_cells: int = 100  # vertical cells
+    nx: int = 20  # streamwise columns (dims = 2)
+    timeout_s: float = 120.0  # [s wall clock] per solver call
+    closure: str = "duran"  # "duran" | "smagorinsky"
+    max_iterations: int = 6000  # SIMPLE iterations per run (2000 left ~2 % tau unbalanced in a real 2D bed)
+    residual: float = 1e-7
+    picard_max: int = 30  # Picard iterations (OpenFOAM runs) per fluid solve, at most
+    picard_tolerance: float = 1e-7  # [u*] the Picard loop stops when max|du| < picard_tolerance u*
+    predictor: str = "newton"  # "newton" (start from the built-in Newton column) | "picard"
+    keep_time_dirs: bool = False
+    closure_filter: int = 0  # dims = 2: columns the closure averages over (0 = all: the x-mean; 1 = per column)
+    bed_profile: str = ""  # "" = flat | "bump" (dims = 2)
+    bump_height: float = 1.0  # [d]
+    bump_width: float = 20.0  # [d]
+
+    def _validate(self) -> None:
+        k = self._key
+        _choice(k("dims"), self.dims, [1, 2])
+        _range(k("n_cells"), self.n_cells, 1, meaning="the vertical cell count")
+        _range(k("nx"), self.nx, 1, meaning="the streamwise column count")
+        _range(k("timeout_s"), self.timeout_s, 0.0, lo_open=True, meaning="the solver timeout [s]")
+        _choice(k("closure"), self.closure, ["duran", "smagorinsky"])
+        _range(k("max_iterations"), self.max_iterations, 1, meaning="the iteration limit")
+        _range(k("residual"), self.residual, 0.0, 1.0, lo_open=True, hi_open=True,
+               meaning="the residual target")
+        _range(k("picard_max"), self.picard_max, 1, meaning="the Picard iteration limit per fluid solve",
+               fix="default 30")
+        _range(k("picard_tolerance"), self.picard_tolerance, 0.0, lo_open=True,
+               meaning="the Picard stopping tolerance [u*]", fix="default 1e-7")
+        _choice(k("predictor"), self.predictor, ["newton", "picard"], meaning="the Picard start")
+        _range(k("closure_filter"), self.closure_filter, 0, meaning="the closure filter width in columns")
+        _choice(k("bed_profile"), self.bed_profile, ["", "bump"], meaning='the bed profile ("" = flat)')
+        if self.bed_profile and self.dims != 2:
+            raise _err(k("bed_profile"), self.bed_profile,
+                       "a non-flat bed profile needs fluid.openfoam.dims = 2")
+        _range(k("bump_height"), self.bump_height, 0.0, meaning="the bump height [d]")
+        _range(k("bump_width"), self.bump_width, 0.0, lo_open=True, meaning="the bump width [d]")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Fluid(_Section):
+    """Fluid backend, coupling interval and the nonuniform vertical grid (lengths in d).
+
+    ``grid_top`` defaults to ``domain.height`` (filled in by ``Scene``).
+    """
+
+    _name: ClassVar[str] = "fluid"
+
+    backend: str = "builtin"  # "builtin" | "openfoam" | "none" (vacuum: no fluid forces)
+    coupling_interval: int = 20  # [DEM steps] between fluid solves
+    grid_dz: float = 0.05  # [d] finest spacing
+    grid_fine_height: float = 10.0  # [d] above the estimated bed top kept at grid_dz
+    grid_stretch: float = 1.03  # [-] geometric stretch above the fine region
+    grid_top: float | None = None  # [d] top of the fluid column, default domain.height
+    kappa: float = C.KAPPA  # [-] von Karman constant
+    R_c: float = C.MIXING_LENGTH_RC  # [-] mixing-length damping constant (Eq. S3)
+    tolerance: float = 1e-8  # [-] relative residual of the nonlinear column solve
+    max_iterations: int = 200  # nonlinear iterations of the column solve
+    openfoam: OpenFOAMOptions = field(default_factory=OpenFOAMOptions)
+
+    def _validate(self) -> None:
+        k = self._key
+        _choice(k("backend"), self.backend, ["builtin", "openfoam", "none"])
+        _range(k("coupling_interval"), self.coupling_interval, 1, meaning="the coupling interval [DEM steps]")
+        _range(k("grid_dz"), self.grid_dz, 0.0, 0.2, lo_open=True, meaning="the finest grid spacing [d]",
+               fix="default 0.05")
+        _range(k("grid_fine_height"), self.grid_fine_height, 0.0,
+               meaning="the height of the fine region above the bed [d]")
+        _range(k("grid_stretch"), self.grid_stretch, 1.0, 1.2, meaning="the grid stretch factor",
+               fix="1 = uniform")
+        if self.grid_top is not None:
+            _range(k("grid_top"), self.grid_top, 0.0, lo_open=True, meaning="the top of the fluid column [d]")
+        _range(k("kappa"), self.kappa, 0.0, lo_open=True, meaning="the von Karman constant", fix="default 0.4")
+        _range(k("R_c"), self.R_c, 0.0, lo_open=True, meaning="the mixing-length constant R_c",
+               fix="default 7")
+        _range(k("tolerance"), self.tolerance, 0.0, 1.0, lo_open=True, hi_open=True,
+               meaning="the solver tolerance")
+        _range(k("max_iterations"), self.max_iterations, 1, meaning="the iteration limit")
+
+    @property
+    def enabled(self) -> bool:
+        """False for ``backend = "none"`` (vacuum: no drag, no buoyancy change, no added mass)."""
+        return self.backend != "none"

@@ -1,0 +1,32 @@
+"""``load_scene``: read a scene TOML file, apply the overrides, validate."""
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Iterable
+from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+from demcouple.scene.overrides import apply_overrides
+from demcouple.scene.scene import Scene, scene_from_dict
+from demcouple.scene.validation import SceneError
+
+
+def load_scene(path: str | os.PathLike, overrides: Iterable[str] = ()) -> Scene:
+    """Read a scene TOML file, apply CLI overrides and validate (SceneError on any problem)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SceneError(f"scene file {str(path)!r} not found") from None
+    except OSError as exc:
+        raise SceneError(f"scene file {str(path)!r} cannot be read: {exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{path}: invalid TOML: {exc}") from None
+    return scene_from_dict(apply_overrides(data, overrides))

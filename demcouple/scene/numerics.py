@@ -1,0 +1,81 @@
+"""The ``[numerics]`` section: contact stiffness, time step (automatic from the contact time), skin, threads."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+from demcouple import constants as C
+from demcouple import contact_time as _closed_forms
+from demcouple.scene.defaults import DEFAULT_SKIN
+from demcouple.scene.physics import Physics
+from demcouple.scene.validation import _err, _range, _Section
+
+
+@dataclass(frozen=True, kw_only=True)
+class Numerics(_Section):
+    """Contact stiffness, time step and performance knobs."""
+
+    _name: ClassVar[str] = "numerics"
+
+    stiffness: float | str = "auto"  # [rho_p g~ d^2] normal spring k_n, or "auto" (see resolved_stiffness)
+    dt: float | str = "auto"  # [sqrt(d/g~)] or "auto"
+    dt_fraction: float = C.DEFAULT_DT_FRACTION  # [-] auto dt = fraction * t_c(smallest pair)
+    skin: float = DEFAULT_SKIN  # [d] Verlet skin
+    threads: int = 1  # 1 = serial kernels (fastest for small beds); > 1 = parallel kernels; 0 = all cores
+    tangential_stiffness_ratio: float = C.TANGENTIAL_STIFFNESS_RATIO  # [-] k_t/k_n
+
+    def _validate(self) -> None:
+        k = self._key
+        if isinstance(self.stiffness, str):
+            if self.stiffness != "auto":
+                raise _err(k("stiffness"), self.stiffness, 'must be "auto" or a positive number [rho_p g~ d^2]')
+        else:
+            _range(k("stiffness"), self.stiffness, 0.0, lo_open=True,
+                   meaning="the normal contact stiffness k_n [rho_p g~ d^2]",
+                   fix=f'model_notes value 5000 pi/6 = {C.DEFAULT_STIFFNESS:.6g}, or "auto"')
+        if isinstance(self.dt, str):
+            if self.dt != "auto":
+                raise _err(k("dt"), self.dt, 'must be "auto" or a positive number [sqrt(d/g~)]')
+        else:
+            _range(k("dt"), self.dt, 0.0, lo_open=True, meaning="the time step [sqrt(d/g~)]",
+                   fix='or use dt = "auto"')
+        _range(k("dt_fraction"), self.dt_fraction, 0.0, 0.5, lo_open=True,
+               meaning="the time step as a fraction of the contact time", fix="default 0.05")
+        _range(k("skin"), self.skin, 0.0, 2.0, lo_open=True, meaning="the neighbour-list skin [d]",
+               fix="default 0.3")
+        _range(k("threads"), self.threads, 0, meaning="the thread count", fix="1 = serial, 0 = all cores")
+        _range(k("tangential_stiffness_ratio"), self.tangential_stiffness_ratio, 0.0, 1.0, lo_open=True,
+               meaning="k_t/k_n", fix="default 2/7")
+
+    def resolved_stiffness(self, physics: Physics) -> float:
+        """k_n [rho_p g~ d^2]: explicit, or "auto" = max(model_notes 5000 m g~/d, overlap-limited value).
+
+        The overlap-limited value keeps a head-on impact of the largest grain at 2 u* below 4 % d
+        (constants.AUTO_STIFFNESS_*); it exceeds the model_notes value only when u* > ~0.8 sqrt(g~ d).
+        """
+        if self.stiffness != "auto":
+            return float(self.stiffness)
+        return max(C.DEFAULT_STIFFNESS, _closed_forms.overlap_limited_stiffness(
+            C.AUTO_STIFFNESS_IMPACT_SPEED * physics.u_star, physics.polydispersity, C.AUTO_STIFFNESS_OVERLAP))
+
+    def stability_limits(self, physics: Physics) -> dict[str, float]:
+        """Largest stable dt [sqrt(d/g~)] of the normal and of the tangential spring of the stiffest contact
+        (two of the smallest grains); the tangential one with and without added mass, whichever is smaller."""
+        k_n = self.resolved_stiffness(physics)
+        m_ij = _closed_forms.smallest_pair_mass(physics.polydispersity)
+        k_t = k_n * self.tangential_stiffness_ratio
+        return {"normal": _closed_forms.stability_limit(k_n, physics.restitution, m_ij),
+                "tangential": min(_closed_forms.tangential_stability_limit(k_t, physics.restitution, m_ij, c)
+                                  for c in (0.0, physics.added_mass_ratio))}
+
+    def stability_limit(self, physics: Physics) -> float:
+        """Largest stable dt [sqrt(d/g~)] of the stiffest contact: the smaller of ``stability_limits``."""
+        return min(self.stability_limits(physics).values())
+
+    def resolved_dt(self, physics: Physics) -> float:
+        """The DEM time step [sqrt(d/g~)]: explicit, or dt_fraction * contact time of the smallest pair."""
+        if self.dt == "auto":
+            return _closed_forms.auto_timestep(self.resolved_stiffness(physics), physics.restitution,
+                                           physics.polydispersity,
+                                           self.dt_fraction)
+        return float(self.dt)
