@@ -28,9 +28,7 @@ import time
 from pathlib import Path
 
 import demcouple.simulation as simulation_module
-from demcouple.bed import prepare_bed
-from demcouple.scene import load_scene
-from demcouple.simulation import Simulation, make_state
+from demcouple import api
 
 ROOT = Path(__file__).resolve().parents[1]
 THETA = {"fluvial": 0.2, "aeolian": 0.05}
@@ -61,12 +59,12 @@ def measure(example: str, length: float, spin_up: float, duration: float, bed_ca
                  "run.vtk_interval=0", "run.fluid_output_interval=0", "run.checkpoint_interval=0"]
     if bed_cache:
         overrides.append(f"run.bed_cache={bed_cache}")
-    scene = load_scene(ROOT / "examples" / f"{example}.toml", overrides)
+    scene = api.load_scene(ROOT / "examples" / f"{example}.toml", overrides)
     t0 = time.perf_counter()
-    bed, _, reused = prepare_bed(scene)
-    settle = time.perf_counter() - t0
+    bed = api.settle(scene)
+    settle, reused = time.perf_counter() - t0, bed.reused
     with tempfile.TemporaryDirectory() as d:
-        sim = Simulation(scene, make_state(scene, bed), d)
+        sim = api.prepare(scene, d, bed=bed)
         sim.run(spin_up)
         clock = PhaseClock()
         dem = sim.dem
