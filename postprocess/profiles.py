@@ -17,6 +17,8 @@ from typing import Iterable
 import numpy as np
 from scipy import sparse
 
+from demcouple.diagnostics.bed_surface import MIN_COUNT, PHI_DENSE, merge_rarefied
+
 __all__ = ["BinningRule", "make_edges", "line_kernel_fractions", "sphere_slice_volumes",
            "ProfileAccumulator", "Profiles", "compute_profiles"]
 
@@ -52,8 +54,8 @@ class BinningRule:
 
     mode: str = "merge"
     dz: float = 0.05
-    phi_dense: float = 0.1
-    min_count: int = 100
+    phi_dense: float = PHI_DENSE
+    min_count: int = MIN_COUNT
     growth: float = 1.2
     dz_max: float = 10.0
     z_min: float | None = None
@@ -101,26 +103,8 @@ def make_edges(z: np.ndarray, volume: np.ndarray, area: float, n_samples: int,
             width = min(width * rule.growth, rule.dz_max)
             edges.append(edges[-1] + width)
         return np.asarray(edges)
-    # merge
-    edges = [fine[0]]
-    count, start = 0, fine[0]
-    for k in range(n_fine):
-        if dense[k]:
-            if edges[-1] < fine[k]:
-                edges.append(fine[k])
-            edges.append(fine[k + 1])
-            count, start = 0, fine[k + 1]
-            continue
-        count += counts[k]
-        if count >= rule.min_count or fine[k + 1] - start >= rule.dz_max - 1e-12:
-            edges.append(fine[k + 1])
-            count, start = 0, fine[k + 1]
-    if edges[-1] < fine[-1]:
-        if count < rule.min_count and len(edges) >= 2 and not dense[-1] and fine[-1] - edges[-2] <= rule.dz_max:
-            edges[-1] = fine[-1]  # short top remainder joins the box below
-        else:
-            edges.append(fine[-1])
-    return np.asarray(edges)
+    # merge: the one rarefied-box merge (demcouple.diagnostics.bed_surface), capped at dz_max
+    return merge_rarefied(fine, phi, counts, rule.phi_dense, rule.min_count, rule.dz_max)[0]
 
 
 def _box_index(edges: np.ndarray, z: np.ndarray) -> np.ndarray:

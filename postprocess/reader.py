@@ -1,57 +1,23 @@
-"""Read a run folder (``run.h5`` + ``summary.json``, layout of ARCHITECTURE.md) into plain arrays.
+"""Read a run folder (``run.h5`` + ``summary.json`` + the resolved scene, layout of ARCHITECTURE.md) into plain arrays.
 
-Owns: ``RunData``, ``Snapshot``, ``read_run``, ``scene_parameters``. Reads files only (h5py, json);
-never imports the simulation, kernels or ``demcouple.io`` writers. Internal units: d = rho_p = g~ = 1.
+Owns: ``RunData``, ``read_run``. Reads through ``demcouple.io.run_folder.open_run``, the one reader of a run
+folder (run.h5 through ``demcouple.io.hdf5.RunFileReader``, summary.json through the strict reader, the scene
+with the scene loader); never imports the simulation, kernels or ``demcouple.io`` writers. ``Snapshot`` is
+``demcouple.io.hdf5.Snapshot``. Internal units: d = rho_p = g~ = 1.
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
-import h5py
 import numpy as np
 
-from demcouple.io.hdf5 import complete_snapshot_count
+from demcouple.io.hdf5 import Snapshot
+from demcouple.io.run_folder import open_run
 
 __all__ = ["RunData", "Snapshot", "read_run", "scene_parameters", "find_key"]
-
-
-@dataclass(frozen=True)
-class Snapshot:
-    """One sampled particle state with its contacts (internal units d = rho_p = g~ = 1).
-
-    Attributes
-    ----------
-    t : float
-        Time [sqrt(d/g~)].
-    position, velocity : ndarray, shape (n_particles, 3)
-        Centres [d] and velocities [sqrt(g~ d)].
-    contact_force : ndarray, shape (n_particles, 3)
-        Total contact force on each grain (walls included) [rho_p g~ d^3].
-    fluid_force : ndarray, shape (n_particles, 3)
-        Drag, plus the added-mass force in files written after commit 35e0606 (older files: drag only, the
-        added mass sits in the inertial mass m (1 + C_a/s)); see ``RunData.added_mass_correction``.
-        No gravity or buoyancy [rho_p g~ d^3].
-    pair_i, pair_j : ndarray, shape (n_contacts,), int
-        Contact pairs (each pair once).
-    pair_force : ndarray, shape (n_contacts, 3)
-        Force on i by j [rho_p g~ d^3].
-    pair_branch : ndarray, shape (n_contacts, 3)
-        x_i - x_j with the periodic image [d].
-    """
-
-    t: float
-    position: np.ndarray
-    velocity: np.ndarray
-    contact_force: np.ndarray
-    fluid_force: np.ndarray
-    pair_i: np.ndarray
-    pair_j: np.ndarray
-    pair_force: np.ndarray
-    pair_branch: np.ndarray
 
 
 @dataclass
@@ -73,9 +39,12 @@ class RunData:
     timeseries : dict[str, ndarray]
         ``/timeseries/*`` datasets.
     summary : dict
-        ``summary.json`` (empty when absent).
+        ``summary.json`` read strictly (``demcouple.io.summary.read_summary``: a null with a reason is NaN;
+        empty when absent).
     scene : dict
-        ``scene_json`` root attribute, parsed.
+        ``scene_json`` root attribute, parsed (the scene as written, with its ``resolved`` table).
+    scene_object : Scene or None
+        The resolved scene as the scene loader reads it (``RunFolder.scene``); None for a RunData built by hand.
     n_snapshots : int
     """
 
@@ -94,6 +63,7 @@ class RunData:
     snapshot_t: np.ndarray
     fluid: dict[str, np.ndarray] = field(default_factory=dict)
     fluid_force_description: str = ""
+    scene_object: Any = None
 
     @property
     def n_snapshots(self) -> int:
@@ -114,8 +84,11 @@ class RunData:
     def added_mass_ratio(self) -> float:
         """epsilon = C_a rho_f/rho_p (C_a = 0.5) when the run had added mass, else 0.
 
-        From the stored scene: ``resolved.added_mass_enabled`` when present, else ``physics.added_mass``
-        ("auto" = on for s < 100, the simulation's rule)."""
+        From the loaded scene (``Scene.added_mass_enabled``, the simulation's rule); for a RunData built by hand
+        without one, from its scene dict: ``resolved.added_mass_enabled`` when present, else
+        ``physics.added_mass`` ("auto" = on for s < 100)."""
+        if self.scene_object is not None:
+            return 0.5 / self.s if self.scene_object.added_mass_enabled else 0.0
         res = self.scene.get("resolved", {}) if isinstance(self.scene, dict) else {}
         on = res.get("added_mass_enabled")
         if on is None:
@@ -148,24 +121,18 @@ class RunData:
     def onthefly_rows(self) -> dict[str, Any] | None:
         """The rows of ``/profiles_onthefly`` (every field, "t", "t_start", "n_samples", "edges" and the group
         attributes "every", "interval", "dt", "area"), or None for a run.h5 without it (``onthefly.py``)."""
-        with h5py.File(self.path / "run.h5", "r") as f:
-            if "profiles_onthefly" not in f:
-                return None
-            g = f["profiles_onthefly"]
-            n = g["t"].shape[0]
-            out: dict[str, Any] = {k: g[k][:n] for k in g if k != "edges"}
-            out["edges"] = g["edges"][...]
-            out.update({k: v for k, v in g.attrs.items() if k != "description"})
-        return out
+        with open_run(self.path) as folder:
+            return folder.profile_rows
 
     def snapshots(self, start: int = 0, stop: int | None = None, stride: int = 1) -> Iterator[Snapshot]:
         """Yield snapshots ``start:stop:stride`` one at a time (memory: one snapshot)."""
-        yield from _iter_snapshots(self.path / "run.h5", start, stop, stride)
+        with open_run(self.path) as folder:
+            yield from folder.snapshots(start, stop, stride)
 
     def steady_start(self) -> int:
         """Index of the first snapshot to analyse: ``summary.json`` key ``steady_from`` (a time) or 0."""
         t0 = self.summary.get("steady_from", self.summary.get("steady_state_time"))
-        if t0 is None or self.snapshot_t.size == 0:
+        if t0 is None or not math.isfinite(float(t0)) or self.snapshot_t.size == 0:
             return 0
         return int(np.searchsorted(self.snapshot_t, float(t0)))
 
@@ -188,7 +155,8 @@ def find_key(tree: Any, key: str) -> Any:
 
 
 def scene_parameters(scene: dict[str, Any]) -> dict[str, float]:
-    """(s, Ga, Theta, slope_deg, area) from a parsed scene (``[physics]``, ``[domain]`` tables).
+    """(s, Ga, Theta, slope_deg, area) from a parsed scene dict (``[physics]``, ``[domain]`` tables), for scene
+    dicts that are not a run folder's (``read_run`` takes these numbers from the scene loader's ``Scene``).
 
     ``area`` = domain length * width [d^2]; a quasi-2D slab stored with width 0 has the paper's
     1 d width. Raises KeyError when s, Ga, Theta or the domain length is missing.
@@ -215,7 +183,10 @@ def scene_parameters(scene: dict[str, Any]) -> dict[str, float]:
 
 
 def read_run(run_dir: str | Path) -> RunData:
-    """Open ``run_dir/run.h5`` (format_version 1) and ``summary.json``; snapshots stay on disk.
+    """Open the run folder ``run_dir`` (``demcouple.io.run_folder.open_run``); snapshots stay on disk.
+
+    s, Ga, Theta, slope_deg and the bed area come from the resolved scene as the scene loader reads it
+    (``RunFolder.scene``: physics.s, physics.Ga, physics.Theta, physics.slope_deg, domain.area).
 
     Parameters
     ----------
@@ -223,56 +194,17 @@ def read_run(run_dir: str | Path) -> RunData:
         A run folder written by ``demcouple run``.
     """
     run_dir = Path(run_dir)
-    h5 = run_dir / "run.h5"
-    if not h5.exists():
-        raise FileNotFoundError(f"{h5} not found")
-    summary: dict[str, Any] = {}
-    if (run_dir / "summary.json").exists():
-        summary = json.loads((run_dir / "summary.json").read_text())
-    with h5py.File(h5, "r") as f:
-        version = int(f.attrs.get("format_version", 1))
-        if version != 1:
-            raise ValueError(f"{h5}: format_version {version} not supported (expected 1)")
-        scene = json.loads(_as_str(f.attrs["scene_json"]))
-        par = scene_parameters(scene)
-        res_area = (scene.get("resolved") or {}).get("area")
-        if res_area:
-            par["area"] = float(res_area)
-        p = f["particles"]
+    with open_run(run_dir) as folder:
+        scene = folder.scene
+        p = folder.particles
         radius = p["radius"][...].astype(float)
         mass = p["mass"][...].astype(float)
         fixed = p["fixed"][...].astype(bool) if "fixed" in p else np.zeros(radius.size, bool)
-        ts = {k: f["timeseries"][k][...] for k in f["timeseries"]} if "timeseries" in f else {}
-        snap_t = f["snapshots/t"][:complete_snapshot_count(f)] if "snapshots/t" in f else np.zeros(0)
-        ff_desc = _as_str(f["snapshots/fluid_force"].attrs.get("description", "")) if "snapshots/fluid_force" in f else ""
-        fluid = {k: f["fluid"][k][...] for k in f["fluid"]} if "fluid" in f else {}
-    return RunData(path=run_dir, radius=radius, mass=mass, fixed=fixed, timeseries=ts, summary=summary,
-                   scene=scene, snapshot_t=snap_t, fluid=fluid, fluid_force_description=ff_desc, **par)
-
-
-def _as_str(v: Any) -> str:
-    return v.decode() if isinstance(v, bytes) else str(v)
-
-
-def _iter_snapshots(h5: Path, start: int, stop: int | None, stride: int) -> Iterator[Snapshot]:
-    with h5py.File(h5, "r") as f:
-        s = f["snapshots"]
-        n = complete_snapshot_count(f)
-        has_contacts = "contacts" in f and "contact_start" in s
-        for k in range(start, n if stop is None else min(stop, n), stride):
-            n_particles = s["position"].shape[1]
-            zeros = np.zeros((n_particles, 3))
-            if has_contacts:
-                c0, nc = int(s["contact_start"][k]), int(s["contact_count"][k])
-                c = f["contacts"]
-                pi, pj = c["pair_i"][c0:c0 + nc], c["pair_j"][c0:c0 + nc]
-                pf, pb = c["force"][c0:c0 + nc], c["branch"][c0:c0 + nc]
-            else:
-                pi = pj = np.zeros(0, np.int32)
-                pf = pb = np.zeros((0, 3))
-            yield Snapshot(
-                t=float(s["t"][k]), position=s["position"][k], velocity=s["velocity"][k],
-                contact_force=s["contact_force"][k] if "contact_force" in s else zeros,
-                fluid_force=s["fluid_force"][k] if "fluid_force" in s else zeros,
-                pair_i=pi.astype(np.int64), pair_j=pj.astype(np.int64),
-                pair_force=np.asarray(pf, float), pair_branch=np.asarray(pb, float))
+        run = RunData(path=run_dir, s=float(scene.physics.s), Ga=float(scene.physics.Ga),
+                      Theta=float(scene.physics.Theta), slope_deg=float(scene.physics.slope_deg),
+                      area=float(scene.domain.area), radius=radius, mass=mass, fixed=fixed,
+                      timeseries=folder.timeseries, summary=folder.summary, scene=folder.scene_dict,
+                      snapshot_t=folder.snapshot_t, fluid=folder.fluid,
+                      fluid_force_description=folder.description("snapshots/fluid_force"),
+                      scene_object=scene)
+    return run

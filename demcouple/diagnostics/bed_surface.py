@@ -18,8 +18,8 @@ import numpy as np
 from demcouple.diagnostics.steady_averages import mean_with_error
 
 ZR_WINDOW = 0.25  # [d] half-width of the local line fit that gives d<v_x>/dz for z_r
-PHI_DENSE = 0.1  # boxes with phi below this are rarefied and get merged (as postprocess.profiles.BinningRule)
-MIN_COUNT = 100  # grain samples per merged rarefied box (as BinningRule.min_count)
+PHI_DENSE = 0.1  # boxes with phi below this are rarefied and get merged (postprocess.profiles.BinningRule's default)
+MIN_COUNT = 100  # grain samples per merged rarefied box (BinningRule.min_count's default)
 # [sqrt(d/g~)] grain samples of profile rows count as independent this often when rarefied boxes are merged
 # (the snapshot interval MIN_COUNT was chosen for)
 DECORRELATION_TIME = 0.5
@@ -83,12 +83,14 @@ def load_above(edges, phi, z_r: float) -> np.ndarray:
     return np.asarray(phi, float) @ (above * dz)
 
 
-def merge_rarefied(edges, phi, grain_samples, phi_dense: float = PHI_DENSE, min_count: float = MIN_COUNT):
+def merge_rarefied(edges, phi, grain_samples, phi_dense: float = PHI_DENSE, min_count: float = MIN_COUNT,
+                   max_height: float = math.inf):
     """Merged box edges for profiles on ``edges`` (n_b + 1,): boxes with phi >= phi_dense stay; consecutive
     rarefied boxes are merged bottom to top until a box holds ``min_count`` grain samples (``grain_samples``
-    (n_b,), centres summed over independent samples); a short remainder at the top joins the box below.
-    Returns (merged_edges, group (n_b,) int: the merged box of each box). The rule of
-    ``postprocess.profiles.make_edges`` ("merge"), for profiles that are already binned."""
+    (n_b,), centres summed over independent samples) or reaches ``max_height`` [d]; a short remainder at the top
+    joins the box below (when the two together are at most ``max_height`` high, else it stays a box).
+    Returns (merged_edges, group (n_b,) int: the merged box of each box). The one rarefied-box merge: of z_r
+    here and of ``postprocess.profiles.make_edges`` ("merge", which calls it on its fine boxes)."""
     edges = np.asarray(edges, float)
     phi = np.asarray(phi, float)
     grain_samples = np.asarray(grain_samples, float)
@@ -102,12 +104,13 @@ def merge_rarefied(edges, phi, grain_samples, phi_dense: float = PHI_DENSE, min_
             acc = 0.0
             continue
         acc += grain_samples[k]
-        if acc >= min_count:
+        if acc >= min_count or edges[k + 1] - edges[starts[-1]] >= max_height - 1e-12:
             starts.append(k + 1)
             acc = 0.0
     if starts[-1] == phi.size and len(starts) > 1:
         starts.pop()
-    elif len(starts) > 1 and acc < min_count and phi[starts[-1]:].max(initial=0.0) < phi_dense:
+    elif (len(starts) > 1 and acc < min_count and phi[starts[-1]:].max(initial=0.0) < phi_dense
+          and edges[-1] - edges[starts[-2]] <= max_height):
         starts.pop()  # short rarefied remainder: joins the box below
     starts = sorted(set(starts))
     group = np.searchsorted(np.asarray(starts), np.arange(phi.size), side="right") - 1

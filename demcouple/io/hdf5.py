@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 try:
@@ -396,18 +397,75 @@ def complete_snapshot_count(file) -> int:
     return int(n)
 
 
+class RunFileFormatError(OSError, ValueError):
+    """A file that is not a readable run.h5 of this ``FORMAT_VERSION`` (an OSError for the file, a ValueError for
+    its content: ``except OSError`` and ``except ValueError`` both catch it)."""
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """One sampled particle state with its contacts (internal units d = rho_p = g~ = 1).
+
+    Attributes
+    ----------
+    t : float
+        Time [sqrt(d/g~)].
+    position, velocity : ndarray, shape (n_particles, 3)
+        Centres [d] and velocities [sqrt(g~ d)].
+    contact_force : ndarray, shape (n_particles, 3)
+        Total contact force on each grain (walls included) [rho_p g~ d^3] (zeros in a file without it).
+    fluid_force : ndarray, shape (n_particles, 3)
+        Drag, plus the added-mass force in files written after commit 35e0606 (older files: drag only, the
+        added mass sits in the inertial mass m (1 + C_a/s)); see ``postprocess.reader.RunData.added_mass_correction``.
+        No gravity or buoyancy [rho_p g~ d^3] (zeros in a file without it).
+    pair_i, pair_j : ndarray, shape (n_contacts,), int64
+        Contact pairs (each pair once).
+    pair_force : ndarray, shape (n_contacts, 3)
+        Force on i by j [rho_p g~ d^3].
+    pair_branch : ndarray, shape (n_contacts, 3)
+        x_i - x_j with the periodic image [d].
+    omega : ndarray, shape (n_particles, 3), or None
+        Angular velocities [sqrt(g~/d)] (None in a file without them).
+    """
+
+    t: float
+    position: np.ndarray
+    velocity: np.ndarray
+    contact_force: np.ndarray
+    fluid_force: np.ndarray
+    pair_i: np.ndarray
+    pair_j: np.ndarray
+    pair_force: np.ndarray
+    pair_branch: np.ndarray
+    omega: np.ndarray | None = None
+
+
+def _as_str(v) -> str:
+    return v.decode() if isinstance(v, bytes) else str(v)
+
+
 class RunFileReader:
-    """Read-only access to run.h5 (works while a run is writing it, and after a crash)."""
+    """Read-only access to run.h5 (works while a run is writing it, and after a crash): the one reader of the
+    file (``demcouple.io.run_folder.RunFolder`` and ``postprocess`` read through it).
+
+    Every method reads what the file holds (a file written by an older version or by hand may lack datasets) and
+    counts only complete rows and snapshots (``complete_snapshot_count``). A missing file is a FileNotFoundError,
+    one that is not a run.h5 of ``FORMAT_VERSION`` (a missing ``format_version`` counts as 1) a
+    ``RunFileFormatError``."""
 
     def __init__(self, path):
         self.path = Path(path)
+        if not self.path.exists():
+            raise FileNotFoundError(f"{self.path} not found")
         try:
             self.file = h5py.File(self.path, "r", libver="latest", swmr=True)
         except OSError as exc:
-            raise OSError(f"{self.path}: not a readable run.h5 ({exc})") from None
-        if self.file.attrs.get("format_version") != FORMAT_VERSION:
-            raise OSError(f"{self.path}: format_version {self.file.attrs.get('format_version')} is not "
-                          f"{FORMAT_VERSION}")
+            raise RunFileFormatError(f"{self.path}: not a readable run.h5 ({exc})") from None
+        version = self.file.attrs.get("format_version", FORMAT_VERSION)
+        if version != FORMAT_VERSION:
+            self.file.close()
+            raise RunFileFormatError(f"{self.path}: format_version {version} is not {FORMAT_VERSION} "
+                                     f"(not supported)")
 
     def __enter__(self):
         return self
@@ -416,20 +474,38 @@ class RunFileReader:
         self.close()
 
     def close(self):
-        self.file.close()
+        if self.file.id.valid:
+            self.file.close()
+
+    def attribute(self, name: str, default: str = "") -> str:
+        """A root attribute as text (``code_version``, ``scene_toml``, ``scene_json``, ``units``)."""
+        return _as_str(self.file.attrs[name]) if name in self.file.attrs else default
 
     @property
     def scene(self) -> dict:
-        return json.loads(self.file.attrs["scene_json"])
+        """The ``scene_json`` root attribute, parsed (the scene as written, with its ``resolved`` table)."""
+        return json.loads(self.attribute("scene_json", "{}"))
 
     def timeseries(self) -> dict[str, np.ndarray]:
+        """``/timeseries/*`` (the names of TIMESERIES first), cut to the rows every dataset holds."""
+        if "timeseries" not in self.file:
+            return {}
         g = self.file["timeseries"]
-        n = min(g[name].shape[0] for name in TIMESERIES)  # the complete rows (see complete_snapshot_count)
-        return {name: g[name][:n] for name in TIMESERIES}
+        names = [name for name in TIMESERIES if name in g] + [name for name in g if name not in TIMESERIES]
+        if not names:
+            return {}
+        n = min(g[name].shape[0] for name in names)  # the complete rows (see complete_snapshot_count)
+        return {name: g[name][:n] for name in names}
 
     @property
     def n_snapshots(self) -> int:
         return complete_snapshot_count(self.file)
+
+    def snapshot_times(self) -> np.ndarray:
+        """``/snapshots/t`` of the complete snapshots (empty when the file has none)."""
+        if "snapshots" not in self.file or "t" not in self.file["snapshots"]:
+            return np.zeros(0)
+        return self.file["snapshots/t"][:complete_snapshot_count(self.file)]
 
     def snapshot(self, k: int) -> dict[str, np.ndarray]:
         sn, c = self.file["snapshots"], self.file["contacts"]
@@ -441,24 +517,58 @@ class RunFileReader:
             out["contact_" + name] = c[name][start:start + count]
         return out
 
+    def snapshots(self, start: int = 0, stop: int | None = None, stride: int = 1):
+        """Yield the complete snapshots ``start:stop:stride`` as ``Snapshot`` one at a time (memory: one)."""
+        if "snapshots" not in self.file:
+            return
+        f = self.file
+        s = f["snapshots"]
+        n = complete_snapshot_count(f)
+        has_contacts = "contacts" in f and "contact_start" in s
+        for k in range(start, n if stop is None else min(stop, n), stride):
+            n_particles = s["position"].shape[1]
+            zeros = np.zeros((n_particles, 3))
+            if has_contacts:
+                c0, nc = int(s["contact_start"][k]), int(s["contact_count"][k])
+                c = f["contacts"]
+                pi, pj = c["pair_i"][c0:c0 + nc], c["pair_j"][c0:c0 + nc]
+                pf, pb = c["force"][c0:c0 + nc], c["branch"][c0:c0 + nc]
+            else:
+                pi = pj = np.zeros(0, np.int32)
+                pf = pb = np.zeros((0, 3))
+            yield Snapshot(
+                t=float(s["t"][k]), position=s["position"][k], velocity=s["velocity"][k],
+                contact_force=s["contact_force"][k] if "contact_force" in s else zeros,
+                fluid_force=s["fluid_force"][k] if "fluid_force" in s else zeros,
+                pair_i=pi.astype(np.int64), pair_j=pj.astype(np.int64),
+                pair_force=np.asarray(pf, float), pair_branch=np.asarray(pb, float),
+                omega=s["omega"][k] if "omega" in s else None)
+
+    def dataset_description(self, name: str) -> str:
+        """The ``description`` attribute of dataset ``name`` (e.g. "snapshots/fluid_force"), "" when absent."""
+        if name not in self.file:
+            return ""
+        return _as_str(self.file[name].attrs.get("description", ""))
+
     def profiles(self) -> dict[str, np.ndarray] | None:
-        """``/profiles_onthefly`` rows (dict of arrays, plus "edges" and the group attributes), or None."""
+        """``/profiles_onthefly`` rows (every dataset of the group cut to the rows of "t", plus "edges" and the
+        group attributes but its description), or None for a run.h5 without the group."""
         if PROFILE_GROUP not in self.file:
             return None
         g = self.file[PROFILE_GROUP]
         n = g["t"].shape[0]
-        out = {name: g[name][:n] for name in (*PROFILE_ROWS, *PROFILE_FIELDS)}
-        out["edges"] = g["edges"][:]
+        out = {name: g[name][:n] for name in g if name != "edges"}
+        out["edges"] = g["edges"][...]
         out.update({k: v for k, v in g.attrs.items() if k != "description"})
         return out
 
     def fluid(self) -> dict[str, np.ndarray]:
+        """``/fluid``: the faces "z" and every row dataset cut to the rows of "t" ({} without the group)."""
+        if "fluid" not in self.file:
+            return {}
         fl = self.file["fluid"]
-        n = fl["t"].shape[0]
-        out = {"z": fl["z"][:]}
-        for name in ("t", "u", "l_m", "phi", "tau_f", "drag_force_density"):
-            out[name] = fl[name][:n]
-        return out
+        n = fl["t"].shape[0] if "t" in fl else None
+        return {name: fl[name][...] if name == "z" or n is None else fl[name][:n] for name in fl}
 
     def particles(self) -> dict[str, np.ndarray]:
         p = self.file["particles"]

@@ -64,3 +64,24 @@ def _reject_constant(name: str):
 def read_summary_json(path: Path) -> dict:
     """Read a summary.json strictly: NaN, Infinity and -Infinity are refused (as jq or JavaScript would)."""
     return json.loads(Path(path).read_text(), parse_constant=_reject_constant)
+
+
+def _nan_for_nulls(value, key: str, reasons: dict[str, str]):
+    if value is None and key in reasons:
+        return float("nan")
+    if isinstance(value, dict):
+        return {k: _nan_for_nulls(v, f"{key}.{k}" if key else str(k), reasons) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_nan_for_nulls(v, f"{key}[{i}]", reasons) for i, v in enumerate(value)]
+    return value
+
+
+def read_summary(path: Path) -> tuple[dict, dict[str, str]]:
+    """(summary, null_reasons) of a summary.json read strictly (``read_summary_json``): each ``null`` that
+    ``null_reasons`` names (a number not determined) reads as NaN, the inverse of ``strict_summary``; a null
+    without a reason (a value that is absent, not a number) stays None. ``summary`` keeps its
+    ``null_reasons`` key."""
+    raw = read_summary_json(path)
+    reasons = dict(raw.get(NULL_REASONS) or {})
+    out = {k: (v if k == NULL_REASONS else _nan_for_nulls(v, k, reasons)) for k, v in raw.items()}
+    return out, reasons
