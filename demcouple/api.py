@@ -306,7 +306,9 @@ def prepare_run_folder(out_dir, scene, *, force: bool = False) -> Path:
 
 class _RunLog:
     """run.log for a run started from Python: a FileHandler on the "demcouple" logger for the length of the run
-    (the CLI sets up its own logging instead, through ``run``'s ``on_folder``)."""
+    (the CLI sets up its own logging instead, through ``run``'s ``on_folder``). Runs in threads of one process
+    share that logger, so each run.log then also holds the others' lines: run them in processes (as the sweep's
+    workers do)."""
 
     def __init__(self, path: Path):
         self.handler = logging.FileHandler(path)
