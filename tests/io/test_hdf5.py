@@ -191,6 +191,33 @@ def test_reader_rejects_other_files(tmp_path):
         f.attrs["format_version"] = 99
     with pytest.raises(OSError, match="format_version"):
         RunFileReader(other)
+    with pytest.raises(ValueError, match="format_version"):  # RunFileFormatError is both
+        RunFileReader(other)
+    with pytest.raises(FileNotFoundError):
+        RunFileReader(tmp_path / "absent.h5")
+
+
+def test_reader_reads_what_a_file_holds(tmp_path):
+    """A run.h5 written by hand or by an older version (no format_version, no omega/forces/contacts/fluid/
+    profiles): the reader returns the datasets there are, zeros for missing forces, no contacts."""
+    path = tmp_path / "old.h5"
+    pos = np.arange(2 * N * 3, dtype=float).reshape(2, N, 3)
+    with h5py.File(path, "w") as f:
+        f["timeseries/t"] = np.arange(5.0)
+        f["timeseries/Q_star"] = np.arange(4.0)  # one row short: not complete
+        f["snapshots/t"] = np.array([0.5, 1.0])
+        f["snapshots/position"] = pos
+        f["snapshots/velocity"] = -pos
+        f["particles/radius"] = np.full(N, 0.5)
+    with RunFileReader(path) as r:
+        ts = r.timeseries()
+        assert list(ts) == ["t", "Q_star"] and ts["t"].size == 4
+        assert r.fluid() == {} and r.profiles() is None and r.scene == {} and r.attribute("code_version") == ""
+        np.testing.assert_array_equal(r.snapshot_times(), [0.5, 1.0])
+        snaps = list(r.snapshots())
+        assert [s.t for s in snaps] == [0.5, 1.0] and snaps[1].omega is None
+        np.testing.assert_array_equal(snaps[1].velocity, -pos[1])
+        assert not snaps[0].contact_force.any() and snaps[0].pair_i.size == 0 and snaps[0].pair_force.shape == (0, 3)
 
 
 def test_a_second_writer_is_refused_while_the_first_is_open(tmp_path):
