@@ -90,6 +90,7 @@ class _Progress:
         self.running: dict[str, str] = {}  # point -> worker address
         self.done = skipped
         self.failed = 0
+        self.interrupted = 0
         self.walls: list[float] = []
         self.last_line = ""
         self.last_time = 0.0
@@ -104,14 +105,16 @@ class _Progress:
             self.running[name] = worker
         self.report()
 
-    def finished(self, name: str, ok: bool, wall: float, run: bool) -> None:
+    def finished(self, name: str, status: str, wall: float) -> None:
         with self.lock:
             self.running.pop(name, None)
-            if ok:
+            if status == "done":
                 self.done += 1
+            elif status == "interrupted":
+                self.interrupted += 1
             else:
                 self.failed += 1
-            if run and math.isfinite(wall):
+            if status == "done" and math.isfinite(wall):
                 self.walls.append(wall)
 
     def say(self, text: str) -> None:
@@ -121,9 +124,12 @@ class _Progress:
     def report(self, force: bool = False) -> None:
         with self.lock:
             running = len(self.running)
-            waiting = max(0, self.total - self.done - self.failed - running)
+            ended = self.done + self.failed + self.interrupted
+            waiting = max(0, self.total - ended - running)
             line = f"{self.done}/{self.total} done, {running} running, {self.failed} failed, {waiting} waiting"
-            remaining = self.total - self.done - self.failed
+            if self.interrupted:
+                line += f", {self.interrupted} interrupted"
+            remaining = self.total - ended
             if self.walls and remaining:
                 width = max(1, min(self.n_workers, remaining))
                 eta = sum(self.walls) / len(self.walls) * remaining / width
@@ -162,7 +168,8 @@ def _start_cluster(scheduler: str | None, workers: int | None):
     if scheduler:
         return Client(scheduler, timeout="30s"), None
     cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+                           dashboard_address=None, silence_logs=logging.ERROR,
+                           preload=["demcouple.sweep.worker_setup"])  # Ctrl-C: the sweep stops them, at a checkpoint
     return Client(cluster), cluster
 
 
@@ -200,7 +207,10 @@ def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: i
             result.failed.append(name)
         else:
             todo.append(name)
-    save()  # the rows of the points to run come back as they finish
+    for name in todo:  # until it finishes again, a point to run keeps the row of the invocation before
+        if name in previous:
+            result.rows[name] = dict(previous[name])
+    save()
     client = cluster = None
     prog = _Progress(progress, len(points), workers or 1, len(result.skipped))
     prog.failed = len(result.failed)
@@ -249,7 +259,7 @@ def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: i
             client.close()
         if cluster is not None:
             cluster.close()
-    prog.report(force=True)
+    prog.report()
     if analysis:
         result.analysis = _analyze(sweep, out, result, prog)
     return result
@@ -275,7 +285,7 @@ def _take(fut, futures, points, result, prog, save) -> None:
     result.rows[name] = _row(points[name], record)
     status = record["status"]
     {"done": result.done, "interrupted": result.interrupted}.get(status, result.failed).append(name)
-    prog.finished(name, status == "done", record.get("wall_s", math.nan), status == "done")
+    prog.finished(name, status, record.get("wall_s", math.nan))
     save()
     if status == "done":
         s = record.get("summary") or {}
