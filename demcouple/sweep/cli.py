@@ -1,9 +1,10 @@
 """``demcouple sweep SWEEP.toml --out DIR [--scheduler ADDRESS] [--workers N] [--set key=value ...]``.
 
-Exit status: 0 every point finished (and the analysis ran, unless --no-analysis); 2 bad input (the sweep file, an
-override, the options: one line naming the key, nothing run); 3 some points failed or the analysis failed (the
-others finished; reasons in sweep.csv and on stderr); 130/143 interrupted by SIGINT/SIGTERM (the running points
-were asked to stop at a checkpoint: run the same command again to resume).
+Exit status: 0 every point finished (and the analysis ran, unless --no-analysis); 2 bad input (the sweep file,
+an override, the options, a scheduler that cannot be reached: one line naming the key, nothing run); 3 some
+points failed or the analysis failed (the others finished; reasons in sweep.csv and on stderr); 130/143
+interrupted by SIGINT/SIGTERM (the running points were asked to stop at a checkpoint: run the same command again
+to resume).
 """
 from __future__ import annotations
 
@@ -67,8 +68,11 @@ def cmd_sweep(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         return _error(f"--out {out}: cannot create the sweep folder ({exc.strerror or exc})")
-    result = run_sweep(sweep, out, scheduler=args.scheduler, workers=args.workers,
-                       analysis=not args.no_analysis, progress=None if args.quiet else sys.stderr)
+    try:
+        result = run_sweep(sweep, out, scheduler=args.scheduler, workers=args.workers,
+                           analysis=not args.no_analysis, progress=None if args.quiet else sys.stderr)
+    except SweepError as exc:  # the scheduler cannot be reached
+        return _error(str(exc))
     failed = result.failed + result.interrupted
     n = len(sweep.points)
     print(f"{n - len(failed)} of {n} points finished ({len(result.skipped)} skipped as finished before), "

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from demcouple.sweep import tasks
-from demcouple.sweep.spec import Sweep, SweepPoint
+from demcouple.sweep.spec import Sweep, SweepError, SweepPoint
 from demcouple.sweep.table import TABLE_NAME, read_table, summary_numbers, write_table
 
 __all__ = ["SweepResult", "run_sweep", "default_workers", "POINTS_FOLDER", "ANALYSIS_FOLDER", "RUNNING_FOLDER"]
@@ -37,6 +37,7 @@ POINTS_FOLDER = "points"
 ANALYSIS_FOLDER = "analysis"
 RUNNING_FOLDER = ".running"  # <name>.json per point being run: host, pid, worker
 STOP_GRACE = 120.0  # [s] how long an interrupted sweep waits for its running points to checkpoint and stop
+SCHEDULER_TIMEOUT = "30s"  # how long to try to reach --scheduler
 PROGRESS_HEARTBEAT = 60.0  # [s] a progress line at least this often while nothing changes
 
 
@@ -166,7 +167,11 @@ def _start_cluster(scheduler: str | None, workers: int | None):
     from distributed import Client, LocalCluster
 
     if scheduler:
-        return Client(scheduler, timeout="30s"), None
+        try:
+            return Client(scheduler, timeout=SCHEDULER_TIMEOUT), None
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise SweepError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler there "
+                             f"({tasks.one_line(exc)})") from None
     cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
                            dashboard_address=None, silence_logs=logging.ERROR,
                            preload=["demcouple.sweep.worker_setup"])  # Ctrl-C: the sweep stops them, at a checkpoint

@@ -39,3 +39,70 @@ def test_local_cluster_points_equal_runs_one_by_one(tmp_path, write_sweep, bed_c
                 assert swept[key] == single[key], (name, key, swept[key], single[key])
         assert float(row["Q_star"]) == single["Q_star"] and float(row["M_star"]) == single["M_star"]
         assert float(row["physics.Theta"]) == theta
+
+
+@pytest.mark.slow
+def test_a_failing_point_is_reported_and_the_others_finish(tmp_path, write_sweep):
+    path = write_sweep(grid={"physics.Theta": THETAS})
+    out = tmp_path / "sweep"
+    (out / "points").mkdir(parents=True)
+    (out / "points" / "Theta=0.2").write_text("a file where the run folder should be")  # fails on the worker
+    other = demcouple.load_scene(FLUVIAL, {"physics.Theta": 0.5})
+    (out / "points" / "Theta=0.3").mkdir()
+    (out / "points" / "Theta=0.3" / "scene.resolved.toml").write_text(other.to_toml())  # another scene's run
+    r = cli("sweep", path, "--out", out, "--workers", "1", "--no-analysis")
+    assert r.returncode == 3, (r.stdout, r.stderr)
+    rows = {row["point"]: row for row in read_csv(out / "sweep.csv")}
+    assert rows["Theta=0.1"]["status"] == "done" and rows["Theta=0.1"]["Q_star"]
+    assert rows["Theta=0.2"]["status"] == "failed" and "RunFolderError" in rows["Theta=0.2"]["reason"]
+    assert rows["Theta=0.3"]["status"] == "failed" and "another scene" in rows["Theta=0.3"]["reason"]
+    assert "physics.Theta" in rows["Theta=0.3"]["reason"]
+    assert "FAILED Theta=0.2" in r.stderr and "FAILED Theta=0.3" in r.stderr
+    assert (out / "points" / "Theta=0.3" / "scene.resolved.toml").read_text() == other.to_toml()  # left alone
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_the_running_points_at_a_checkpoint(tmp_path, write_sweep):
+    """SIGINT to the whole process group (what Ctrl-C in a terminal does): the workers ignore it, the sweep asks
+    the running points to stop with a checkpoint, writes sweep.csv and exits 130; the points then resume."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from sweep_helpers import ROOT
+
+    from demcouple.sweep.tasks import point_state
+
+    path = write_sweep(grid={"physics.Theta": THETAS}, set={"run.duration": 200.0})
+    out = tmp_path / "sweep"
+    sweep = subprocess.Popen([sys.executable, "-m", "demcouple", "sweep", str(path), "--out", str(out),
+                              "--workers", "2", "--no-analysis"], cwd=ROOT, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and sweep.poll() is None:
+            running = list((out / ".running").glob("*.json")) if (out / ".running").exists() else []
+            if len(running) == 2 and all((out / "points" / p.stem / "run.h5").exists() for p in running):
+                break
+            time.sleep(0.5)
+        time.sleep(3.0)
+        assert sweep.poll() is None, sweep.communicate()
+        os.killpg(sweep.pid, signal.SIGINT)  # the group of the sweep this test started, its workers inside
+        stdout, stderr = sweep.communicate(timeout=200)
+    finally:
+        if sweep.poll() is None:
+            os.killpg(sweep.pid, signal.SIGKILL)
+            sweep.wait()
+    assert sweep.returncode == 130, (stdout, stderr)
+    rows = read_csv(out / "sweep.csv")
+    assert len(rows) == 2 and all(row["status"] == "interrupted" for row in rows), rows
+    for point in load_sweep(path).points:
+        folder = out / "points" / point.name
+        if point.name in {row["point"] for row in rows}:
+            summary = json.loads((folder / "summary.json").read_text())
+            assert summary["stop_reason"] == "SIGINT" and 0 < summary["t_end"] < 200
+            assert point_state(folder, point.scene)[0] == "resume"
+        else:
+            assert not (folder / "run.h5").exists()  # the waiting point never started
