@@ -13,7 +13,11 @@ import sys
 import time
 from typing import Callable, TextIO
 
-__all__ = ["ProgressBar"]
+from demcouple.schedules import Callback, WallTimeInterval
+
+__all__ = ["ProgressBar", "ProgressReport"]
+
+REPORT_SECONDS = 0.25  # [s] of wall time between the run loop's progress reports
 
 
 def _is_tty(stream) -> bool:
@@ -159,3 +163,29 @@ class ProgressBar:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class ProgressReport:
+    """The run loop's progress report as a plug-in (schedules.py): ``sim.progress.update(t, steps/s, steady,
+    t_steady=...)`` at the coupling boundaries at least ``seconds`` of wall time apart, while ``sim.progress``
+    is set (a ``ProgressBar`` or anything with that ``update``). ``start(sim)`` when a ``run()`` begins: the
+    rate is steps per wall second since the previous report or that start."""
+
+    def __init__(self, seconds: float = REPORT_SECONDS, clock: Callable[[], float] = time.monotonic):
+        self.clock = clock
+        self.schedule = WallTimeInterval(seconds, clock=clock)
+        self.last_time = self.schedule.last
+        self.last_step = 0
+
+    def start(self, sim) -> None:
+        self.last_time = self.schedule.last = self.clock()
+        self.last_step = sim.step
+
+    def report(self, sim) -> None:
+        now = self.clock()
+        rate = (sim.step - self.last_step) / max(now - self.last_time, 1e-12)
+        sim.progress.update(sim.time, rate, sim.steady, t_steady=sim.t_steady)
+        self.last_time, self.last_step = now, sim.step
+
+    def callback(self) -> Callback:
+        return Callback(self.report, self.schedule, name="progress", active=lambda sim: sim.progress is not None)

@@ -26,6 +26,7 @@ from demcouple.diagnostics.dissipation import added_mass_force, symmetric_power_
 from demcouple.dem.system import ContactParameters, DEMSystem
 from demcouple.io.hdf5 import TIMESERIES, RunFileWriter
 from demcouple.io.summary import NULL_REASONS, write_summary_json
+from demcouple.progress import ProgressReport
 from demcouple.diagnostics.box_profiles import ProfileSums
 from demcouple.diagnostics.run_summary import (STEADY_CHECK_INTERVAL, SteadyStateTracker, run_summary,
                                                top_wall_summary)
@@ -127,6 +128,7 @@ class Simulation:
         self.fluid_schedule = TimeInterval(scene.run.fluid_output_interval)
         self.steady_schedule = TimeInterval(STEADY_CHECK_INTERVAL, start=0.0)
         self.checkpoint_schedule = WallTimeInterval(scene.run.checkpoint_interval)
+        self.progress_report = ProgressReport()  # sim.progress at the coupling boundaries (run())
         # the plug-ins: inside the step, before the step counter moves on (samples of the next outputs) ...
         self.step_callbacks: list[Callback] = []
         # ... and after it, in this order (run()); the VTK frames join in open_outputs
@@ -429,6 +431,7 @@ class Simulation:
                     stop rules (stop_rules.StopRules): a signal arrived, t >= duration, wall time, target error
                     checkpoint plug-in if due (schedule: wall clock, run.checkpoint_interval) or stopping
                     stop if a rule said so
+                    progress plug-in (progress.ProgressReport, wall clock, while sim.progress is set)
                 DEM step:
                     1. v += dt/2 a; omega += dt/2 T/I; x += dt v  (wrap x, y; reflect at the top)
                     2. rebuild the Verlet list if a grain moved > skin/2
@@ -458,8 +461,8 @@ class Simulation:
         elif self.step == self.last_boundary_step and stop_rules.reason(self) == "duration":
             return "duration"  # resumed from the final checkpoint of a finished run: nothing to add
         n = self.coupling_interval
-        last_report = _time.monotonic()
-        last_step = self.step
+        self.progress_report.start(self)
+        report = self.progress_report.callback()
         reason = None
         try:
             while True:
@@ -476,11 +479,7 @@ class Simulation:
                             saver(self)
                     if reason is not None:
                         break
-                    now = _time.monotonic()
-                    if self.progress is not None and now - last_report > 0.25:
-                        rate = (self.step - last_step) / (now - last_report)
-                        self.progress.update(self.time, rate, self.steady, t_steady=self.t_steady)
-                        last_report, last_step = now, self.step
+                    report(self)  # the progress bar (wall clock)
                 t0 = _time.perf_counter()
                 np.copyto(self.velocity_before, self.state.velocity)
                 self.dem.step_positions()

@@ -128,3 +128,25 @@ def test_simulation_plugins_order_and_state_dict_round_trip(make_scene, tmp_path
             assert again[key] == value, key
     sim.close()
     fresh.close()
+
+
+def test_progress_report_is_a_wall_clock_plugin():
+    """The run loop's progress report: at most every 0.25 s of wall time, the rate since the previous report,
+    nothing (and the schedule left alone) while sim.progress is None."""
+    from demcouple.progress import ProgressReport
+
+    now = [100.0]
+    seen = []
+    bar = SimpleNamespace(update=lambda t, rate, steady, t_steady=None: seen.append((t, rate)))
+    sim = SimpleNamespace(step=0, time=0.0, steady=None, t_steady=None, progress=None)
+    rep = ProgressReport(clock=lambda: now[0])
+    rep.start(sim)
+    cb = rep.callback()
+    now[0], sim.step, sim.time = 101.0, 500, 1.0
+    assert not cb(sim) and not seen  # no bar: nothing, the schedule has not moved
+    sim.progress = bar
+    assert cb(sim) and seen == [(1.0, 500.0)]
+    now[0], sim.step = 101.1, 600
+    assert not cb(sim)
+    now[0], sim.step = 101.5, 700
+    assert cb(sim) and seen[-1] == (1.0, pytest.approx(200 / 0.5))
