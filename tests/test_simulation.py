@@ -5,16 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from demcouple.bed import prepare_bed
-from demcouple.simulation import Simulation, make_state
+from demcouple import api
 
 
 def new_sim(scene, run_dir, outputs=False):
-    bed, _, _ = prepare_bed(scene)
-    sim = Simulation(scene, make_state(scene, bed), run_dir)
-    if outputs:
-        sim.open_outputs()
-    return sim
+    return api.prepare(scene, run_dir, outputs=outputs)
 
 
 # ---------------------------------------------------------------------------------------- momentum exchange

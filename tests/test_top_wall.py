@@ -10,11 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from demcouple import api
 from demcouple import constants as C
-from demcouple.bed import prepare_bed
 from demcouple.scene import SceneError, auto_domain_height, ballistic_top_height, load_scene, scene_from_dict
 from demcouple.dem.integrators import kick_drift
-from demcouple.simulation import Simulation, make_state
 
 ROOT = Path(__file__).resolve().parents[1]
 AEOLIAN = {"physics": {"s": 2000.0, "Ga": 30.0, "Theta": 0.087}}
@@ -86,8 +85,7 @@ def launched_sim(make_scene, run_dir, speed):
     """Small fluvial scene without fluid (30 d top); the 5 highest mobile grains launched upwards at ``speed``
     [sqrt(g~ d)]: they rise speed^2/2 above their start (ballistic)."""
     scene = make_scene(fluid={"backend": "none"}, run={"duration": 12.0, "timeseries_interval": 0.05})
-    bed, _, _ = prepare_bed(scene)
-    sim = Simulation(scene, make_state(scene, bed), run_dir)
+    sim = api.prepare(scene, run_dir)
     top = np.argsort(sim.state.position[:, 2])[-5:]
     sim.state.velocity[top, 2] = speed
     return sim, top
