@@ -42,7 +42,7 @@ class RunData:
         ``summary.json`` read strictly (``demcouple.io.summary.read_summary``: a null with a reason is NaN;
         empty when absent).
     scene : dict
-        ``scene_json`` root attribute, parsed (the scene as written, with its ``resolved`` table).
+        run.h5's stored scene dict (``RunFolder.scene_dict``) (the scene as written, with its ``resolved`` table).
     scene_object : Scene or None
         The resolved scene as the scene loader reads it (``RunFolder.scene``); None for a RunData built by hand.
     n_snapshots : int

@@ -124,3 +124,15 @@ def test_analyze_run_on_synthetic_bed(tmp_path, rng):
     q = np.mean([np.sum(M * s["velocity"][:, 0]) for s in samples]) / area
     assert res.Q_star == pytest.approx(q / math.sqrt(2.65), rel=1e-12)
     assert res.vx_star == pytest.approx(res.Q_star / res.M_star, rel=1e-12)
+
+
+def test_postprocess_reads_run_folders_only_through_demcouple_io():
+    """One run.h5 reader (demcouple.io.hdf5.RunFileReader, via demcouple.io.run_folder.open_run): no module of
+    postprocess opens HDF5 itself or parses the stored scene (issue 11)."""
+    from pathlib import Path
+
+    import postprocess
+
+    for path in sorted(Path(postprocess.__file__).parent.glob("*.py")):
+        text = path.read_text()
+        assert "import h5py" not in text and "scene_json" not in text, path.name
