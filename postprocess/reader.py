@@ -14,6 +14,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
+from demcouple.constants import ADDED_MASS_AUTO_MAX_S, ADDED_MASS_COEFFICIENT
 from demcouple.io.hdf5 import Snapshot
 from demcouple.io.run_folder import open_run
 
@@ -82,19 +83,20 @@ class RunData:
 
     @property
     def added_mass_ratio(self) -> float:
-        """epsilon = C_a rho_f/rho_p (C_a = 0.5) when the run had added mass, else 0.
+        """epsilon = C_a rho_f/rho_p (C_a = ``constants.ADDED_MASS_COEFFICIENT`` = 0.5) when the run had added
+        mass, else 0.
 
-        From the loaded scene (``Scene.added_mass_enabled``, the simulation's rule); for a RunData built by hand
+        From the loaded scene (``Scene.added_mass_ratio``, the simulation's rule); for a RunData built by hand
         without one, from its scene dict: ``resolved.added_mass_enabled`` when present, else
-        ``physics.added_mass`` ("auto" = on for s < 100)."""
+        ``physics.added_mass`` ("auto" = on for s < ``constants.ADDED_MASS_AUTO_MAX_S``)."""
         if self.scene_object is not None:
-            return 0.5 / self.s if self.scene_object.added_mass_enabled else 0.0
+            return self.scene_object.added_mass_ratio
         res = self.scene.get("resolved", {}) if isinstance(self.scene, dict) else {}
         on = res.get("added_mass_enabled")
         if on is None:
             am = (self.scene.get("physics") or {}).get("added_mass", "auto")
-            on = self.s < 100.0 if am == "auto" else bool(am)
-        return 0.5 / self.s if on else 0.0
+            on = self.s < ADDED_MASS_AUTO_MAX_S if am == "auto" else bool(am)
+        return ADDED_MASS_COEFFICIENT / self.s if on else 0.0
 
     @property
     def fluid_force_has_added_mass(self) -> bool:

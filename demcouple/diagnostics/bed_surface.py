@@ -175,7 +175,7 @@ def bed_surface_from_rows(rows: dict, t_from: float = -math.inf, t_to: float = m
 
     The window mean of each field weights the rows by their sample counts; z_r = ``reference_height`` of
     ``surface_boxes``; M* = the same weighted mean of each row's ``load_above``, its standard error from
-    ``statistics.mean_with_error`` of the rows (the estimator of summary.json and postprocess). None when the window holds
+    ``steady_averages.mean_with_error`` of the rows (the estimator of summary.json and postprocess). None when the window holds
     fewer than ``min_rows`` rows or z_r is not finite (no shear in the window)."""
     sel = rows_in_window(rows, t_from, t_to)
     if sel.size < min_rows:
