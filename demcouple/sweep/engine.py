@@ -89,6 +89,8 @@ class _Progress:
         self.stream, self.total, self.n_workers = stream, total, n_workers
         self.lock = threading.Lock()
         self.running: dict[str, str] = {}  # point -> worker address
+        self.beds: dict[str, str] = {}  # bed being settled -> worker address
+        self.beds_ended: set[str] = set()
         self.done = skipped
         self.failed = 0
         self.interrupted = 0
@@ -100,11 +102,23 @@ class _Progress:
         """A point started on ``worker``: a worker runs one point at a time (one thread), so a point still listed
         on it has ended (its result may reach the client a moment after this event)."""
         with self.lock:
-            for other, where in list(self.running.items()):
-                if worker and where == worker:
-                    del self.running[other]
+            for table in (self.running, self.beds):
+                for other, where in list(table.items()):
+                    if worker and where == worker:
+                        del table[other]
             self.running[name] = worker
         self.report()
+
+    def bed_started(self, name: str, worker: str = "") -> None:
+        with self.lock:
+            if name not in self.beds_ended:  # the event may come after the task's result
+                self.beds[name] = worker
+        self.report()
+
+    def bed_ended(self, name: str) -> None:
+        with self.lock:
+            self.beds_ended.add(name)
+            self.beds.pop(name, None)
 
     def finished(self, name: str, status: str, wall: float) -> None:
         with self.lock:
@@ -130,6 +144,8 @@ class _Progress:
             line = f"{self.done}/{self.total} done, {running} running, {self.failed} failed, {waiting} waiting"
             if self.interrupted:
                 line += f", {self.interrupted} interrupted"
+            if self.beds:
+                line += f", settling {len(self.beds)} bed{'s' if len(self.beds) > 1 else ''}"
             remaining = self.total - ended
             if self.walls and remaining:
                 width = max(1, min(self.n_workers, remaining))
@@ -173,7 +189,7 @@ def _start_cluster(scheduler: str | None, workers: int | None):
             raise SweepError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler there "
                              f"({tasks.one_line(exc)})") from None
     cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR,
+                           dashboard_address=":0", silence_logs=logging.ERROR,  # any free port
                            preload=["demcouple.sweep.worker_setup"])  # Ctrl-C: the sweep stops them, at a checkpoint
     return Client(cluster), cluster
 
@@ -224,6 +240,7 @@ def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: i
     for name in result.failed:
         prog.say(f"FAILED {name}: {result.rows[name]['reason']}")
     futures: dict[Any, str] = {}
+    token = uuid.uuid4().hex[:8]  # this invocation's: task keys, and the stop requests it may send
     try:
         if todo:
             client, cluster = _start_cluster(scheduler, workers)
@@ -233,28 +250,32 @@ def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: i
 
             def on_event(event) -> None:
                 msg = event[1] if isinstance(event, (tuple, list)) and len(event) == 2 else event
-                if isinstance(msg, dict) and msg.get("event") == "start" and msg.get("point") in points:
+                if not isinstance(msg, dict):
+                    return
+                if msg.get("event") == "start" and msg.get("point") in points:
                     prog.started(msg["point"], str(msg.get("worker", "")))
+                elif msg.get("event") == "bed" and msg.get("point"):
+                    prog.bed_started(msg["point"], str(msg.get("worker", "")))
 
-            client.subscribe_topic(tasks.EVENT_TOPIC, on_event)
-            token = uuid.uuid4().hex[:8]
             beds: dict[str, Any] = {}
+            client.subscribe_topic(tasks.EVENT_TOPIC, on_event)
             for name in todo:
                 group = _bed_group(points[name].scene)
                 if group is not None and group not in beds:
-                    beds[group] = client.submit(tasks.prepare_bed, points[name].scene.to_toml(),
+                    beds[group] = client.submit(tasks.prepare_bed, points[name].scene.to_toml(), group,
                                                 key=f"sweep-bed-{group}-{token}", pure=False)
+                    beds[group].add_done_callback(lambda _f, g=group: prog.bed_ended(g))
             for name in todo:
                 group = _bed_group(points[name].scene)
                 fut = client.submit(tasks.run_point, name, str(points_dir / name), points[name].scene.to_toml(),
-                                    beds.get(group), str(running_dir), key=f"sweep-point-{name}-{token}",
+                                    beds.get(group), str(running_dir), token, key=f"sweep-point-{name}-{token}",
                                     pure=False)
                 futures[fut] = name
             prog.report(force=True)
             _collect(client, futures, points, result, prog, save)
     except BaseException as exc:
         if client is not None and futures and not isinstance(exc, Exception):
-            _stop_running(client, futures, points, result, prog, save, getattr(exc, "reason", "SIGINT"))
+            _stop_running(client, futures, points, result, prog, save, getattr(exc, "reason", "SIGINT"), token)
         raise
     finally:
         save()
@@ -321,7 +342,7 @@ def _collect(client, futures, points, result, prog, save) -> None:
             prog.report()
 
 
-def _stop_running(client, futures, points, result, prog, save, reason: str) -> None:
+def _stop_running(client, futures, points, result, prog, save, reason: str, token: str) -> None:
     """Ask every worker's running point to stop at a checkpoint; take what comes back within STOP_GRACE."""
     from distributed import wait
 
@@ -332,7 +353,7 @@ def _stop_running(client, futures, points, result, prog, save, reason: str) -> N
         running = [f for f in pending if futures[f] in prog.running]
     try:
         client.cancel([f for f in pending if f not in running])  # queued points do not start
-        client.run(tasks.request_stop, reason, wait=True)
+        client.run(tasks.request_stop, reason, token, wait=True)
         wait(running, timeout=STOP_GRACE)
     except TimeoutError:
         pass

@@ -29,7 +29,7 @@ FINISHED_REASONS = ("duration", "target_rel_error", "max_wall_time")
 EVENT_TOPIC = "demcouple-sweep"  # Dask event topic of the "a point started on a worker" messages
 CHECKPOINTS = ("checkpoint.npz", "checkpoint.prev.npz")
 
-_current_stop = None  # the StopRequest of the point this worker process runs now (request_stop)
+_current_stop = None  # (sweep token, StopRequest) of the point this worker process runs now (request_stop)
 
 
 def one_line(exc: BaseException) -> str:
@@ -119,12 +119,14 @@ def point_state(run_dir, scene) -> tuple[str, str]:
     return "fresh", ""
 
 
-def prepare_bed(scene_toml: str) -> dict:
-    """Settle (or find in the cache) the bed of a scene, once for every point that shares its ``bed_key``.
+def prepare_bed(scene_toml: str, name: str = "") -> dict:
+    """Settle (or find in the cache) the bed of a scene, once for every point that shares its ``bed_key``
+    (``name``: the bed's name in the sweep's progress).
 
     Returns {"ok": True, "cache": path, "reused": bool, "wall_s": ...} or {"ok": False, "reason": one line}.
     """
     t0 = time.monotonic()
+    _announce(name, "bed")
     try:
         from demcouple.bed import prepare_bed as _prepare_bed
 
@@ -134,8 +136,9 @@ def prepare_bed(scene_toml: str) -> dict:
         return {"ok": False, "reason": one_line(exc), "wall_s": time.monotonic() - t0}
 
 
-def _announce(name: str) -> str:
-    """Tell the sweep that ``name`` started (a Dask event); returns the worker's address ("" outside Dask)."""
+def _announce(name: str, event: str = "start") -> str:
+    """Tell the sweep that point (or bed) ``name`` started (a Dask event); returns the worker's address ("" outside
+    Dask)."""
     try:
         from distributed import get_worker
 
@@ -143,18 +146,19 @@ def _announce(name: str) -> str:
     except (ImportError, ValueError):
         return ""
     try:
-        worker.log_event(EVENT_TOPIC, {"event": "start", "point": name, "worker": worker.address})
+        worker.log_event(EVENT_TOPIC, {"event": event, "point": name, "worker": worker.address})
     except Exception:  # progress only: never fail a point for it
         pass
     return worker.address
 
 
 def run_point(name: str, run_dir: str, scene_toml: str, bed: dict | None = None,
-              running_dir: str | None = None) -> dict:
+              running_dir: str | None = None, token: str = "") -> dict:
     """Run one point into its folder: skip it if finished, resume it from its checkpoint, or start it afresh.
 
     ``bed``: the record of the ``prepare_bed`` task of the point's bed (None: none was needed). While it runs,
-    ``running_dir/<name>.json`` says where (host, pid, worker). Returns a record: point, status ("done",
+    ``running_dir/<name>.json`` says where (host, pid, worker). ``token``: the sweep invocation's, which
+    ``request_stop`` must name. Returns a record: point, status ("done",
     "failed", "interrupted"), reason, action ("done", "resume", "fresh", "foreign"), summary (summary.json or
     None), wall_s (this task's wall time [s]), worker.
     """
@@ -182,7 +186,8 @@ def run_point(name: str, run_dir: str, scene_toml: str, bed: dict | None = None,
             record["reason"] = why
             return record
         if state != "done":
-            stop = _current_stop = demcouple.StopRequest()
+            stop = demcouple.StopRequest()
+            _current_stop = (token, stop)
             demcouple.run(scene, run_dir, resume=(state == "resume"), progress=False, force=True, stop=stop)
         record["status"] = "done"
     except Exception as exc:
@@ -200,10 +205,11 @@ def run_point(name: str, run_dir: str, scene_toml: str, bed: dict | None = None,
     return record
 
 
-def request_stop(reason: str = "SIGINT") -> bool:
-    """Ask the point this worker process runs to stop at its next step with a checkpoint (``Client.run``)."""
-    stop = _current_stop
-    if stop is None:
+def request_stop(reason: str = "SIGINT", token: str = "") -> bool:
+    """Ask the point this worker process runs for the sweep ``token`` to stop at its next step with a checkpoint
+    (``Client.run``; a point of another sweep on a shared cluster runs on)."""
+    current = _current_stop
+    if current is None or current[0] != token:
         return False
-    stop.request(reason)
+    current[1].request(reason)
     return True
