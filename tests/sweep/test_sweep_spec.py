@@ -118,3 +118,20 @@ def test_table_is_rewritten_whole_without_duplicates(tmp_path):
 def test_sweep_file_errors_raise_sweep_error(tmp_path):
     with pytest.raises(SweepError, match="physics.Thetta"):
         sweep_from_dict({"base": str(FLUVIAL), "grid": {"physics.Thetta": [0.1]}})
+
+
+def test_the_example_and_the_docs_sweep_files_load(tmp_path):
+    import re
+
+    example = load_sweep(FLUVIAL.parent / "sweep_fluvial.toml")
+    assert [p.name for p in example.points] == ["Theta=0.1", "Theta=0.2", "Theta=0.3"]
+    assert all(p.scene.run.duration == 100.0 and p.scene.domain.length == 100.0 for p in example.points)
+    docs = (FLUVIAL.parents[1] / "docs" / "sweeps.md").read_text()
+    blocks = re.findall(r"```toml\n(.*?)```", docs, re.S)
+    assert len(blocks) == 2
+    for i, block in enumerate(blocks):
+        path = tmp_path / f"doc{i}.toml"
+        path.write_text(block.replace('base = "fluvial.toml"', f'base = "{FLUVIAL}"'))
+        sweep = load_sweep(path)
+        assert len(sweep.points) == (3 if i == 0 else 4 * 2 * 2 + 1)
+    assert sweep.points[-1].scene.physics.slope_deg == 2.0
