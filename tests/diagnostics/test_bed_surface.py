@@ -96,3 +96,21 @@ def test_merge_rarefied_matches_the_postprocess_binning_rule():
     # dz-weighted means conserve the integral of a field
     dz = np.diff(fine)
     np.testing.assert_allclose(np.sum(merged_means(group, dz, phi) * np.diff(merged)), np.sum(phi * dz))
+
+
+def test_merge_rarefied_caps_merged_boxes_at_max_height():
+    """``max_height`` (postprocess's ``BinningRule.dz_max``) closes a rarefied box once it is that high even with
+    too few samples, and a short remainder joins the box below only if the two stay within it; the default (no
+    cap) is the z_r rule's merge."""
+    from demcouple.diagnostics.bed_surface import merge_rarefied
+
+    edges = np.arange(21) * 0.1  # 20 boxes of 0.1 d
+    phi = np.where(np.arange(20) < 5, 0.5, 0.01)  # dense bed of 5 boxes, then rarefied
+    samples = np.ones(20)  # 1 sample per box: min_count 100 is never reached
+    merged, _ = merge_rarefied(edges, phi, samples, 0.1, 100)
+    np.testing.assert_allclose(merged, [0, 0.1, 0.2, 0.3, 0.4, 2.0])  # the rarefied remainder joins the top dense box
+    merged, group = merge_rarefied(edges, phi, samples, 0.1, 100, max_height=0.4)
+    np.testing.assert_allclose(merged, [0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.9, 1.3, 1.7, 2.0])
+    assert np.diff(merged).max() <= 0.4 + 1e-12 and group[-1] == merged.size - 2
+    merged, _ = merge_rarefied(edges, phi, samples, 0.1, 100, max_height=0.7)
+    np.testing.assert_allclose(merged, [0, 0.1, 0.2, 0.3, 0.4, 0.5, 1.2, 1.9, 2.0])  # 1.2-2.0 would be 0.8 d: no join
