@@ -28,7 +28,8 @@ sys.path.insert(0, str(ROOT))
 
 from demcouple import api  # noqa: E402
 from demcouple.coupling.averaging import deposit_to_columns  # noqa: E402
-from demcouple.coupling.backends import BuiltinFluid, _scene_grid  # noqa: E402
+from demcouple.coupling.backends import BuiltinFluid  # noqa: E402
+from demcouple.fluid.grid import scene_grid as _scene_grid  # noqa: E402
 from demcouple.coupling.openfoam import OpenFOAMFluid, resample_faces  # noqa: E402
 from demcouple.fluid.mixing_length import MixingLengthColumn  # noqa: E402
 
