@@ -47,7 +47,8 @@ SETTLE_ELASTIC_TIME = 1.0  # [sqrt(d/g~)]
 SETTLED_UNDAMPED_KE_BOUND = 1e-5  # [m g~ d]
 BED_FORMAT = "demcouple-bed-2"
 # every demcouple module that settling runs (what ``import demcouple.bed`` loads; tests/test_bed.py checks it)
-SETTLING_MODULES = ("demcouple", "demcouple._jit", "demcouple.state", "demcouple.bed", "demcouple.bed_lattice",
+SETTLING_MODULES = ("demcouple", "demcouple._jit", "demcouple.contact_time", "demcouple.state", "demcouple.bed",
+                    "demcouple.bed_lattice",
                     "demcouple.dem",
                     "demcouple.dem.contact_kernels", "demcouple.dem.contact_laws", "demcouple.dem.integrators",
                     "demcouple.dem.neighbors", "demcouple.dem.periodic", "demcouple.dem.system",
