@@ -26,10 +26,10 @@ import time
 import numpy as np
 import pytest
 
-from demcouple.bed import prepare_bed
+from demcouple import api
 from demcouple.scene import SceneError, scene_from_dict
 from demcouple.coupling.backends import FluidSolverError
-from demcouple.simulation import Simulation, SimulationError, make_state
+from demcouple.simulation import SimulationError
 
 S_VALUES = (1.05, 2.65, 100.0, 2000.0, 1e5)
 GA_VALUES = (0.5, 5.0, 50.0, 500.0)
@@ -67,8 +67,7 @@ def run_cell(s, Ga, theta, bed_cache, run_dir):
         row["outcome"] = f"SceneError: {exc}"
         return row
     row["k_n"] = scene.stiffness
-    bed, _, _ = prepare_bed(scene)
-    sim = Simulation(scene, make_state(scene, bed), run_dir)
+    sim = api.prepare(scene, run_dir)
     t0 = time.perf_counter()
     try:
         sim.run(DURATION)

@@ -198,9 +198,8 @@ def _coupled(backend, run_dir, bed_cache, duration=None):
     import copy
     import time
 
-    from demcouple.bed import prepare_bed
+    from demcouple import api
     from demcouple.scene import scene_from_dict
-    from demcouple.simulation import Simulation, make_state
 
     d = copy.deepcopy(COUPLED_SCENE)
     d["fluid"]["backend"] = backend
@@ -208,8 +207,7 @@ def _coupled(backend, run_dir, bed_cache, duration=None):
     if duration is not None:
         d["run"]["duration"] = float(duration)
     scene = scene_from_dict(d)
-    bed, _, _ = prepare_bed(scene)
-    sim = Simulation(scene, make_state(scene, bed), run_dir)
+    sim = api.prepare(scene, run_dir)
     calls = []
     solve = sim.fluid.solve
 

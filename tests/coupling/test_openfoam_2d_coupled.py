@@ -15,8 +15,7 @@ import pytest
 
 from openfoam_support import OPENFOAM_MARKS
 
-from demcouple.bed import prepare_bed
-from demcouple.simulation import Simulation, make_state
+from demcouple import api
 
 pytestmark = OPENFOAM_MARKS
 NX = 10
@@ -33,8 +32,7 @@ def test_bump_accelerates_the_coupled_flow_over_its_crest(make_scene, tmp_path):
                        fluid={"backend": "openfoam", "coupling_interval": 300,
                               "openfoam": {"dims": 2, "nx": NX, "n_cells": 60, "bed_profile": "bump",
                                            "bump_height": 3.0, "bump_width": 20.0}})
-    bed, _, _ = prepare_bed(scene)
-    sim = Simulation(scene, make_state(scene, bed), tmp_path)
+    sim = api.prepare(scene, tmp_path)
     exchanged = []
     apply = sim._apply_fluid_forces
 
@@ -84,11 +82,11 @@ def test_coupled_channel_resume_is_bit_identical(make_scene, tmp_path):
                        fluid={"backend": "openfoam", "coupling_interval": 300,
                               "openfoam": {"dims": 2, "nx": 4, "n_cells": 40, "max_iterations": 300,
                                            "bed_profile": "bump", "bump_height": 3.0, "bump_width": 20.0}})
-    bed, _, _ = prepare_bed(scene)
+    bed = api.settle(scene)
 
     def new(run_dir):
         run_dir.mkdir(exist_ok=True)
-        return Simulation(scene, make_state(scene, bed), run_dir)
+        return api.prepare(scene, run_dir, bed=bed)
 
     ref = new(tmp_path / "ref")
     ref.run(1.0)

@@ -243,14 +243,11 @@ def test_volume_fraction_is_the_deposit_of_known_spheres():
 def test_plugin_in_a_run(make_scene, tmp_path, every):
     """A 2-unit run: rows at each profile interval, n_samples = steps/every; with every = 1 the box sum of the
     contact power is the every-step D^c of the time series over the same steps (round-off)."""
-    from demcouple.bed import prepare_bed
+    from demcouple import api
     from demcouple.io.hdf5 import RunFileReader
-    from demcouple.simulation import Simulation, make_state
 
     scene = make_scene(run={"profile_every": every, "profile_interval": 0.5, "timeseries_interval": 0.05})
-    bed, _, _ = prepare_bed(scene)
-    sim = Simulation(scene, make_state(scene, bed), tmp_path)
-    sim.open_outputs()
+    sim = api.prepare(scene, tmp_path, outputs=True)
     sim.run(2.0)
     sim.close()
     with RunFileReader(tmp_path / "run.h5") as r:
