@@ -14,8 +14,9 @@ THETAS = [0.1, 0.2, 0.3]
 
 
 @pytest.mark.slow
-def test_local_cluster_points_equal_runs_one_by_one(tmp_path, write_sweep, bed_cache):
-    extra = {"run.seed": 3, "run.snapshot_interval": 0.1}
+def test_local_cluster_points_equal_runs_one_by_one(tmp_path, write_sweep):
+    beds = tmp_path / "beds"  # a fresh cache: the sweep settles the one bed the three points share
+    extra = {"run.seed": 3, "run.snapshot_interval": 0.1, "run.bed_cache": str(beds)}
     path = write_sweep(grid={"physics.Theta": THETAS}, set=extra)
     out = tmp_path / "sweep"
     r = cli("sweep", path, "--out", out, "--workers", "2")
@@ -26,9 +27,13 @@ def test_local_cluster_points_equal_runs_one_by_one(tmp_path, write_sweep, bed_c
     assert [row["point"] for row in rows] == names == [f"Theta={t}" for t in THETAS]
     assert all(row["status"] == "done" and row["stop_reason"] == "duration" for row in rows)
     assert any((out / "analysis").iterdir())
+    assert len(list(beds.glob("bed_*.npz"))) == 1  # settled once (the bed task), before the points
+    for name in names:
+        assert "settled bed reused from" in (out / "points" / name / "run.log").read_text()
     for theta, name, row in zip(THETAS, names, rows):
-        scene = demcouple.load_scene(FLUVIAL, {**TINY_SET, **extra, "run.bed_cache": bed_cache,
-                                               "physics.Theta": theta})
+        # a cache of their own: the runs one by one settle their bed themselves (in this process)
+        scene = demcouple.load_scene(FLUVIAL, {**TINY_SET, **extra, "physics.Theta": theta,
+                                               "run.bed_cache": str(tmp_path / "beds_one_by_one")})
         alone = tmp_path / "one_by_one" / name
         demcouple.run(scene, alone, progress=False)
         swept = json.loads((out / "points" / name / "summary.json").read_text())
