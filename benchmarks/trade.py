@@ -226,9 +226,10 @@ def _same_run(a, b) -> bool:
 
 
 def build(regime: str, profile: Profile, out: Path, knobs: list[str] | None = None, seeds: int | None = None,
-          say=print) -> tuple[Path, dict]:
+          say=print, source: str = "") -> tuple[Path, dict]:
     """Write OUT/<regime>/trade.toml (the sweep file) and OUT/<regime>/trade_points.json (the manifest: each
-    point's knob, setting and seed; settings that run the baseline's scene are aliases of it)."""
+    point's knob, setting and seed; settings that run the baseline's scene are aliases of it; ``source``: the
+    commit and command of this invocation, which runs the points not finished before)."""
     from demcouple import load_scene
     from demcouple.scene import SceneError
 
@@ -280,7 +281,7 @@ def build(regime: str, profile: Profile, out: Path, knobs: list[str] | None = No
         scene = sp.scene
         p["particle_steps"] = scene.domain.n_particles_resolved * scene.run.duration / scene.dt
     manifest = {"regime": regime, "profile": profile.name, "seeds": n_seeds, "points": points, "aliases": aliases,
-                "reference": "reference", "baseline": "baseline"}
+                "reference": "reference", "baseline": "baseline", "source": source}
     (folder / MANIFEST).write_text(json.dumps(manifest, indent=1))
     return path, manifest
 
@@ -318,11 +319,12 @@ def main(argv: list[str] | None = None) -> int:
     results = args.results or (out / "results" if args.pilot else RESULTS)
     command = "python benchmarks/trade.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None
                                                                                   else sys.argv[1:]))
+    source = f"{git_commit()}, {command}"
     status = 0
     for regime in args.regimes:
         if args.analyze_only:
             break
-        path, manifest = build(regime, profile, out, args.knobs, args.seeds)
+        path, manifest = build(regime, profile, out, args.knobs, args.seeds, source=source)
         total = sum(p["particle_steps"] for p in manifest["points"])
         print(f"trade: {regime}: {len(manifest['points'])} points ({path}), {total:.3g} particle-steps"
               + (f", ~{total * args.rate / 3600:.3g} core-hours at {args.rate:g} s per particle-step"
@@ -344,7 +346,7 @@ def main(argv: list[str] | None = None) -> int:
     import trade_analysis
 
     written = trade_analysis.write_results(out, results, regimes=args.regimes,
-                                           source=f"{git_commit()}, {command}")
+                                           source=source)
     for p in written:
         print(f"trade: wrote {p}")
     return status
