@@ -4,6 +4,12 @@ Run: python benchmarks/coupling_kernels.py   (from the repository root). 3400 gr
 the default grid (0.1 d cells to z = 20 d, stretched to 60 d); heights random in the bed and transport layer
 (the order grains have after some transport) and sorted (a freshly poured bed). Baseline in the same run:
 the same kernels with a plain binary-search cell lookup (``find_cell`` before its O(1) fine-layer guess).
+
+Part 2 (issue 12 item 2): one step's coupling work as ``Simulation`` did it with separate kernels (interpolation,
+``apply_drag``, ``deposit_to_cells``, the added-mass velocity change in NumPy, ``symmetric_power_sums``, called
+from Python with the array views it made) against the one-pass kernel ``coupled_step.coupled_step_column``, on
+the example's grid (0.05 d cells to 20 d, 508 cells) for 850 and 10038 grains in a bed and transport layer,
+interleaved, CPU time; both give the same bits (checked here too).
 """
 import math
 import sys
@@ -15,7 +21,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from demcouple._jit import jit  # noqa: E402
-from demcouple.coupling import averaging  # noqa: E402
+from demcouple.coupling import averaging, coupled_step  # noqa: E402
+from demcouple.coupling.fluid_forces import apply_drag  # noqa: E402
+from demcouple.diagnostics.dissipation import symmetric_power_sums  # noqa: E402
 from demcouple.fluid.grid import make_grid  # noqa: E402
 
 N_GRAINS = 3400
@@ -112,5 +120,69 @@ def main():
               f"{t_base / t_new:9.2f}")
 
 
+RHO_F, NU, C_INF, RE_C, DT = 1.0 / 2.65, math.sqrt(2.65) / 50.0, 0.5, 24.0, 1.1e-3
+
+
+def step_case(n, seed=1):
+    rng = np.random.default_rng(seed)
+    faces = np.ascontiguousarray(make_grid(60.0), dtype=np.float64)
+    radius = rng.uniform(0.4, 0.6, n)
+    z = np.where(rng.uniform(size=n) < 0.95, rng.uniform(0.5, 9.0, n), rng.uniform(9.0, 15.0, n))
+    position = np.column_stack([rng.uniform(0.0, 100.0, n), np.full(n, 0.5), z])
+    velocity = rng.normal(0.0, 0.3, (n, 3))
+    mass = math.pi / 6.0 * (2.0 * radius) ** 3
+    fixed = (z < 1.0).astype(np.uint8)
+    c = dict(position=position, velocity=velocity, velocity_before=velocity - 0.01, force=rng.normal(0, 1, (n, 3)),
+             radius=radius, inv_mass=1.0 / mass, fixed=fixed, added_mass=np.where(fixed == 0, 0.5 * RHO_F * mass, 0),
+             faces=faces, u=3.0 * np.log1p(faces), area=100.0, u_at=np.zeros(n), ff=np.zeros((n, 3)),
+             beta=np.zeros(n), acc=np.zeros((3, faces.size - 1)), change=np.zeros(n))
+    return c
+
+
+def step_separate(c):
+    """Simulation._apply_fluid_forces + symmetric_power_sums before the one-pass kernel (same calls)."""
+    p = c["position"]
+    averaging.interpolate_velocity(p[:, 2], c["faces"], c["u"], c["u_at"])
+    apply_drag(c["velocity"], c["radius"], c["inv_mass"], c["fixed"], c["u_at"], RHO_F, NU, C_INF, RE_C, DT,
+               c["ff"], c["beta"])
+    averaging.deposit_to_cells(p[:, 2], c["radius"], c["ff"][:, 0], c["beta"], c["faces"], c["area"],
+                               c["acc"][0], c["acc"][1], c["acc"][2])
+    c["change"] += c["velocity"][:, 0] - c["velocity_before"][:, 0]
+    return symmetric_power_sums(c["force"], c["ff"], c["velocity"], c["velocity_before"], c["fixed"],
+                                c["added_mass"], DT)
+
+
+def step_fused(c):
+    return coupled_step.coupled_step_column(
+        c["position"], c["velocity"], c["velocity_before"], c["force"], c["radius"], c["inv_mass"], c["fixed"],
+        c["added_mass"], c["faces"], c["u"], c["area"], RHO_F, NU, C_INF, RE_C, DT, c["u_at"], c["ff"], c["beta"],
+        c["acc"][0], c["acc"][1], c["acc"][2], c["change"], True, None)
+
+
+def step_main(repeats=7):
+    print("\none step's coupling work (interpolation + drag + deposit + added-mass change + dissipation sums), "
+          f"CPU us per step, best of {repeats} interleaved blocks")
+    print(f"{'grains':>7s} {'separate':>9s} {'one-pass':>9s} {'speed-up':>9s} {'deposit':>8s} {'same bits':>9s}")
+    for n in (850, 10038):
+        a, b = step_case(n), step_case(n)
+        same = step_separate(a) == step_fused(b) and all(
+            np.array_equal(a[k], b[k]) for k in ("velocity", "ff", "beta", "u_at", "acc", "change"))
+        calls = max(20, 200000 // n)
+        best = {"separate": math.inf, "one-pass": math.inf, "deposit": math.inf}
+        p = a["position"]
+        for _ in range(repeats):
+            for name, fn in (("separate", lambda: step_separate(a)), ("one-pass", lambda: step_fused(b)),
+                             ("deposit", lambda: averaging.deposit_to_cells(
+                                 p[:, 2], a["radius"], a["ff"][:, 0], a["beta"], a["faces"], a["area"],
+                                 a["acc"][0], a["acc"][1], a["acc"][2]))):
+                t0 = time.process_time()
+                for _ in range(calls):
+                    fn()
+                best[name] = min(best[name], (time.process_time() - t0) / calls)
+        print(f"{n:7d} {best['separate'] * 1e6:9.1f} {best['one-pass'] * 1e6:9.1f} "
+              f"{best['separate'] / best['one-pass']:9.2f} {best['deposit'] * 1e6:8.1f} {str(same):>9s}")
+
+
 if __name__ == "__main__":
     main()
+    step_main()

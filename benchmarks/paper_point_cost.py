@@ -8,11 +8,16 @@ wall projected to 200 time units on one core, and the coupled step against the b
       --spin-up T    time units run first (steady transport: ~40 for the fluvial example, more for aeolian)
       --measure T    time units timed after the spin-up, projected to 200
       --bed-cache    settled beds (run.bed_cache), default the scene's
+      --modes        coupling kernels, each a run of its own from the same bed (the baseline in the same run):
+                     separate = the five kernels called one by one (before issue 12 item 2), one-call =
+                     coupling/coupled_step.py (the default, the same bits), prefix = one-call with the O(1)-per-grain
+                     deposit (Simulation.prefix_deposit, opt-in, the same to ~1e-12)
 
 Phases (CPU time of this process, so that other users of a shared machine inflate nothing; wall printed too):
 DEM = the velocity-Verlet step with contacts (DEMSystem.step_positions + step_velocities); coupling = u at the
-grains + drag relaxation + sphere-slice deposit (Simulation._apply_fluid_forces); sums = every-step
-dissipation sums (diagnostics.symmetric_power_sums) and on-the-fly profiles (ProfileSums.accumulate);
+grains + drag relaxation + sphere-slice deposit (Simulation._apply_fluid_forces; with one-call and prefix also
+the dissipation sums, done in the same call); sums = every-step dissipation sums (diagnostics.symmetric_power_sums,
+separate mode only) and on-the-fly profiles (ProfileSums.accumulate);
 fluid = averaging + fluid solves at coupling boundaries (Simulation.solve_fluid); other = the rest of
 Simulation.run (outputs off: checks, steady-state tests, the Python loop).
 `coupled_over_dem_only: <ratio>` = CPU time of a coupled step / that of a bare DEM step on a copy of the same
@@ -54,7 +59,11 @@ class PhaseClock:
         return timed
 
 
-def measure(example: str, length: float, spin_up: float, duration: float, bed_cache: str) -> dict:
+MODES = ("separate", "one-call", "prefix")
+
+
+def measure(example: str, length: float, spin_up: float, duration: float, bed_cache: str,
+            mode: str = "one-call") -> dict:
     overrides = [f"domain.length={length}", f"physics.Theta={THETA[example]}", "run.snapshot_interval=0",
                  "run.vtk_interval=0", "run.fluid_output_interval=0", "run.checkpoint_interval=0"]
     if bed_cache:
@@ -65,6 +74,8 @@ def measure(example: str, length: float, spin_up: float, duration: float, bed_ca
     settle, reused = time.perf_counter() - t0, bed.reused
     with tempfile.TemporaryDirectory() as d:
         sim = api.prepare(scene, d, bed=bed)
+        sim.fused_coupling = mode != "separate"
+        sim.prefix_deposit = mode == "prefix"
         sim.run(spin_up)
         clock = PhaseClock()
         dem = sim.dem
@@ -100,7 +111,7 @@ def measure(example: str, length: float, spin_up: float, duration: float, bed_ca
         phases = dict(clock.seconds)
         phases["other"] = cpu - sum(phases.values())
         n_mobile = int((sim.state.fixed == 0).sum())
-    return {"example": example, "length": length, "n": sim.state.n, "n_mobile": n_mobile, "dt": sim.dt,
+    return {"mode": mode, "example": example, "length": length, "n": sim.state.n, "n_mobile": n_mobile, "dt": sim.dt,
             "steps": steps, "T": steps * sim.dt, "cpu": cpu, "wall": wall, "phases": phases,
             "bare_cpu": bare_cpu, "settle": settle, "bed_reused": reused,
             "n_cells": sim.z_faces.size - 1, "k_n": scene.stiffness}
@@ -113,16 +124,17 @@ def main(argv=None) -> int:
     p.add_argument("--spin-up", type=float, default=40.0)
     p.add_argument("--measure", type=float, default=10.0)
     p.add_argument("--bed-cache", default="")
+    p.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES)
     a = p.parse_args(argv)
-    rows = [measure(ex, a.length, a.spin_up, a.measure, a.bed_cache) for ex in a.examples]
+    rows = [measure(ex, a.length, a.spin_up, a.measure, a.bed_cache, mode) for ex in a.examples for mode in a.modes]
     print(f"one core, serial kernels; measured {a.measure:g} time units after {a.spin_up:g}; CPU seconds per time "
           "unit by phase; projected = CPU per time unit x 200")
-    print(f"{'example':8} {'L':>6} {'N':>6} {'k_n':>9} {'dt':>9} {'cells':>5} {'DEM':>7} {'coupl':>7} {'sums':>7} "
+    print(f"{'mode':9} {'example':8} {'L':>6} {'N':>6} {'k_n':>9} {'dt':>9} {'cells':>5} {'DEM':>7} {'coupl':>7} {'sums':>7} "
           f"{'fluid':>7} {'other':>7} {'total':>7} {'wall':>7} {'proj min':>8}")
     for r in rows:
         T = r["T"]
         ph = r["phases"]
-        print(f"{r['example']:8} {r['length']:6.0f} {r['n']:6d} {r['k_n']:9.4g} {r['dt']:9.3g} {r['n_cells']:5d} "
+        print(f"{r['mode']:9} {r['example']:8} {r['length']:6.0f} {r['n']:6d} {r['k_n']:9.4g} {r['dt']:9.3g} {r['n_cells']:5d} "
               f"{ph['DEM'] / T:7.3f} {ph['coupling'] / T:7.3f} {ph['sums'] / T:7.3f} {ph['fluid'] / T:7.3f} "
               f"{ph['other'] / T:7.3f} {r['cpu'] / T:7.3f} {r['wall'] / T:7.3f} "
               f"{r['cpu'] / T * PROJECTED_DURATION / 60:8.1f}")
@@ -132,7 +144,7 @@ def main(argv=None) -> int:
     for r in rows:
         ratio = r["cpu"] / r["bare_cpu"]
         step_ratio = (r["phases"]["DEM"] + r["phases"]["coupling"] + r["phases"]["sums"]) / r["phases"]["DEM"]
-        print(f"{r['example']}: coupled step (DEM + coupling + sums) / its DEM part = {step_ratio:.2f}; "
+        print(f"{r['mode']} {r['example']}: coupled step (DEM + coupling + sums) / its DEM part = {step_ratio:.2f}; "
               f"whole coupled run / bare DEM steps of a copy of the bed, same number of steps:")
         print(f"coupled_over_dem_only: {ratio:.3g}")
     return 0

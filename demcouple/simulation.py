@@ -21,6 +21,7 @@ from demcouple.diagnostics.bed_surface import DECORRELATION_TIME, ROW_FIELDS, be
 from demcouple.coupling.backends import make_fluid_backend
 from demcouple.fluid.profile import FluidProfile, channel_mean_profile
 from demcouple.coupling.fluid_forces import apply_drag
+from demcouple.coupling.coupled_step import coupled_step_channel, coupled_step_column
 from demcouple.constants import ADDED_MASS_SOURCE_TIME
 from demcouple.diagnostics.dissipation import added_mass_force, symmetric_power_sums
 from demcouple.dem.system import ContactParameters, DEMSystem
@@ -92,6 +93,12 @@ class Simulation:
         self.profile_sums = ProfileSums.from_scene(scene, state)  # on-the-fly box profiles, None when off
         self.beta = np.zeros(n)
         self.u_at_grain = np.zeros(n)
+        # step 5 in one call (coupling/coupled_step.py, same bits); False = the separate kernels
+        self.fused_coupling = True
+        # opt-in (issue 12 item 2): the O(1)-per-grain deposit of a single column (averaging.deposit_to_cells_prefix,
+        # the same shares to ~1e-12, not the same bits); with fused_coupling only
+        self.prefix_deposit = False
+        self._prefix_scratch = None
         self.fluid_profile: FluidProfile | None = None  # the column (x-averaged for an x-z channel)
         # x-z channel (fluid.openfoam.dims = 2): nx columns; the flow the grains feel is fluid_velocity_xz
         self.n_columns = int(self.fluid.nx) if self.fluid is not None else 1
@@ -287,8 +294,34 @@ class Simulation:
         if not np.all(np.isfinite(u)):
             raise SimulationError("fluid solver returned a non-finite velocity profile")
 
-    def _apply_fluid_forces(self) -> None:
+    def _prefix_work(self):
+        """The (9, n_cells + 1) zero scratch of the prefix deposit when ``prefix_deposit``, else None."""
+        if not self.prefix_deposit:
+            return None
+        if self._prefix_scratch is None:
+            self._prefix_scratch = np.zeros((9, self.z_faces.size))
+        return self._prefix_scratch
+
+    def _apply_fluid_forces(self) -> tuple[float, float] | None:
+        """Step 5 of ``run``: u at the grains, drag relaxation, deposit, added-mass bookkeeping. With
+        ``fused_coupling`` (the default) one kernel call that also returns this step's dissipation sums
+        (coupling/coupled_step.py, the same bits as the separate kernels); else the separate kernels and None
+        (``run`` then calls ``symmetric_power_sums``)."""
         s, ph = self.state, self.scene.physics
+        if self.fused_coupling:
+            self.n_accumulated += 1  # the deposit of this step (as in _deposit)
+            if self.n_columns == 1:
+                return coupled_step_column(
+                    s.position, s.velocity, self.velocity_before, s.force, s.radius, s.inv_mass, s.fixed,
+                    self.added_mass, self.z_faces, self.fluid_profile.u, self.area, ph.rho_f, ph.nu,
+                    ph.drag_c_inf, ph.drag_re_c, self.dt, self.u_at_grain, self.fluid_force, self.beta,
+                    self.phi_sum[0], self.f_sum[0], self.b_sum[0], self.velocity_change_x, self.feeds_added_mass,
+                    self._prefix_work())
+            return coupled_step_channel(
+                s.position, s.velocity, self.velocity_before, s.force, s.radius, s.inv_mass, s.fixed,
+                self.added_mass, self.z_faces, self.fluid_velocity_xz, s.box.length, self.area, ph.rho_f, ph.nu,
+                ph.drag_c_inf, ph.drag_re_c, self.dt, self.u_at_grain, self.fluid_force, self.beta,
+                self.phi_sum, self.f_sum, self.b_sum, self.velocity_change_x, self.feeds_added_mass)
         if self.n_columns == 1:
             interpolate_velocity(s.position[:, 2], self.z_faces, self.fluid_profile.u, self.u_at_grain)
         else:  # x-z channel: u(x, z); the vertical velocity w is left out of the drag (|w| << u, docs)
@@ -299,6 +332,7 @@ class Simulation:
         self._deposit()
         if self.feeds_added_mass:  # for the added-mass reaction (_update_added_mass_source)
             self.velocity_change_x += s.velocity[:, 0] - self.velocity_before[:, 0]
+        return None
 
     # ------------------------------------------------------------------ diagnostics
     def bed_surface(self) -> float:
@@ -486,12 +520,16 @@ class Simulation:
                 self.dem.step_velocities()
                 t1 = _time.perf_counter()
                 self.dem_seconds += t1 - t0
+                sums = None
                 if self.fluid is not None:
-                    self._apply_fluid_forces()
+                    sums = self._apply_fluid_forces()  # (dc, dd) from the one-pass kernel, or None
                     self.coupling_seconds += _time.perf_counter() - t1
-                s = self.state
-                dc, dd = symmetric_power_sums(s.force, self.fluid_force, s.velocity, self.velocity_before, s.fixed,
-                                              self.added_mass, self.dt)
+                if sums is None:
+                    s = self.state
+                    dc, dd = symmetric_power_sums(s.force, self.fluid_force, s.velocity, self.velocity_before,
+                                                  s.fixed, self.added_mass, self.dt)
+                else:
+                    dc, dd = sums
                 self.dissipation_sums[0] += dc
                 self.dissipation_sums[1] += dd
                 self.dissipation_sums[2] += 1

@@ -131,6 +131,124 @@ def deposit_to_cells(z, radius, weight_x, weight_b, faces, area, phi_out, f_out,
     return 0
 
 
+# [d] above this centre height ``deposit_to_cells_prefix`` slices exactly: its rounding grows as z² (the
+# default grid's fine layer ends at 20 d; higher, cells are coarse and few grains are there)
+PREFIX_MAX_HEIGHT = 20.0
+
+
+@jit_inline
+def last_cell(faces, zc, r, k0):
+    """The last cell ``deposit_sphere`` writes for a sphere starting in cell k0: the first k >= k0 with
+    k == n_cells − 1 or faces[k+1] − zc >= r (the same float test), found from a guess by ``find_cell``."""
+    n_cells = faces.shape[0] - 1
+    k1 = find_cell(faces, zc + r)
+    if k1 < k0:
+        k1 = k0
+    while k1 > k0 and faces[k1] - zc >= r:
+        k1 -= 1
+    while k1 < n_cells - 1 and faces[k1 + 1] - zc < r:
+        k1 += 1
+    return k1
+
+
+@jit
+def deposit_to_cells_prefix(z, radius, weight_x, weight_b, faces, area, phi_out, f_out, b_out, work):
+    """``deposit_to_cells`` at O(1) per grain: the same shares to rounding (not the same bits), opt-in.
+
+    A cell k strictly inside sphere i (both faces within [z_i − r_i, z_i + r_i]) gets
+    V_ik = π [(r_i² − z_i²) D1_k + z_i D2_k − D3_k / 3], D_p,k = faces[k+1]^p − faces[k]^p, i.e. per-grain
+    coefficients times per-cell constants. So each grain adds its three coefficients (× 1, F_i/V_i, β_i/V_i)
+    at its first interior cell and subtracts them after its last one (a difference array, ``work`` (9,
+    n_cells + 1), zeros, left zeroed); one prefix pass over the cells the step touched sums them, and the two
+    end slices of each sphere are added exactly as in ``deposit_sphere``. Cost O(1) per grain + O(cells) per
+    call, against ~2r/Δz slices per grain. Rounding: the coefficients (~z²) are ~z²/(r Δz) times the share,
+    and the running sums add and subtract those of all grains, so shares agree with ``deposit_to_cells`` to
+    ~1e-12 of the column's largest value (tests/coupling/test_deposit_prefix.py), not bit for bit; a cell no
+    sphere spans gets exactly nothing. Centres above PREFIX_MAX_HEIGHT are sliced exactly.
+    """
+    n_cells = faces.shape[0] - 1
+    inv_volume = inverse_cell_volumes(faces, 1.0 / area)
+    k_first = n_cells
+    k_end = 0
+    for i in range(z.shape[0]):
+        zc = z[i]
+        r = radius[i]
+        v_sphere = (4.0 / 3.0) * math.pi * r * r * r
+        fx = weight_x[i] / v_sphere
+        fb = weight_b[i] / v_sphere
+        k0 = find_cell(faces, zc - r)
+        k1 = last_cell(faces, zc, r, k0)
+        if k1 - k0 < 2 or zc > PREFIX_MAX_HEIGHT:  # no interior cell, or high up (rounding grows as z²)
+            deposit_sphere(zc, r, fx, fb, faces, inv_volume, phi_out, f_out, b_out)
+            continue
+        # the two end slices, exact
+        w_a = sphere_cap_primitive(min(max(faces[k0 + 1] - zc, -r), r), r)
+        v = w_a - sphere_cap_primitive(-r, r)
+        inv = inv_volume[k0]
+        phi_out[k0] += v * inv
+        f_out[k0] += fx * v * inv
+        b_out[k0] += fb * v * inv
+        v = sphere_cap_primitive(r, r) - sphere_cap_primitive(min(max(faces[k1] - zc, -r), r), r)
+        inv = inv_volume[k1]
+        phi_out[k1] += v * inv
+        f_out[k1] += fx * v * inv
+        b_out[k1] += fb * v * inv
+        # interior cells k0 + 1 .. k1 − 1
+        c0 = r * r - zc * zc
+        a = k0 + 1
+        work[0, a] += c0
+        work[0, k1] -= c0
+        work[1, a] += zc
+        work[1, k1] -= zc
+        work[2, a] += 1.0
+        work[2, k1] -= 1.0
+        work[3, a] += fx * c0
+        work[3, k1] -= fx * c0
+        work[4, a] += fx * zc
+        work[4, k1] -= fx * zc
+        work[5, a] += fx
+        work[5, k1] -= fx
+        work[6, a] += fb * c0
+        work[6, k1] -= fb * c0
+        work[7, a] += fb * zc
+        work[7, k1] -= fb * zc
+        work[8, a] += fb
+        work[8, k1] -= fb
+        if a < k_first:
+            k_first = a
+        if k1 > k_end:
+            k_end = k1
+    s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = 0.0
+    for k in range(k_first, k_end):
+        s0 += work[0, k]
+        s1 += work[1, k]
+        s2 += work[2, k]
+        s3 += work[3, k]
+        s4 += work[4, k]
+        s5 += work[5, k]
+        s6 += work[6, k]
+        s7 += work[7, k]
+        s8 += work[8, k]
+        for q in range(9):
+            work[q, k] = 0.0
+        if s2 == 0.0:  # no sphere spans cell k (s2 counts them exactly): no rounding residue left over
+            s0 = s1 = s3 = s4 = s5 = s6 = s7 = s8 = 0.0
+            continue
+        lo = faces[k]
+        hi = faces[k + 1]
+        d1 = hi - lo
+        d2 = hi * hi - lo * lo
+        d3 = (hi * hi * hi - lo * lo * lo) / 3.0
+        inv = math.pi * inv_volume[k]
+        phi_out[k] += (s0 * d1 + s1 * d2 - s2 * d3) * inv
+        f_out[k] += (s3 * d1 + s4 * d2 - s5 * d3) * inv
+        b_out[k] += (s6 * d1 + s7 * d2 - s8 * d3) * inv
+    if k_end > 0:
+        for q in range(9):
+            work[q, k_end] = 0.0
+    return 0
+
+
 @jit
 def column_index(x, length, n_columns):
     """Streamwise column of a grain centre x [d] in a periodic channel of ``length`` [d]: floor(x n / L) mod n."""

@@ -9,18 +9,7 @@ is the balance of Eq. (2) formed from them (summary.json and postprocess use thi
 import math
 
 from demcouple._jit import jit
-
-
-@jit
-def added_mass_force(added_mass, v, v_before, dt):
-    """-m_a dv/dt [rho_p g~ d^3] of one velocity component over one step (m_a = C_a rho_f V; 0 when off)."""
-    return -added_mass * (v - v_before) / dt
-
-
-@jit
-def symmetric_power(fx, fz, vx, vz):
-    """F_(x v_z) = (F_x v_z + F_z v_x)/2, the symmetrised power of paper Eq. (2)."""
-    return 0.5 * (fx * vz + fz * vx)
+from demcouple.coupling.power_laws import added_mass_force, symmetric_power  # noqa: F401 (re-exported)
 
 
 @jit
