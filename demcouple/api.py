@@ -243,6 +243,7 @@ def prepare(scene, out_dir, *, bed=None, resume: bool = False, outputs: bool = F
     out = Path(out_dir)
     stage[0] = "loading the kernels"
     _set_threads(scene)
+    from demcouple.scene.requirements import requirements_line  # issue 13 item 5: the switches, with reasons
     from demcouple.simulation import Simulation, make_state
 
     stage[0] = "describing the scene"
@@ -267,6 +268,7 @@ def prepare(scene, out_dir, *, bed=None, resume: bool = False, outputs: bool = F
     if stop is not None:
         stop.attach(sim)
     log.info("active forces: %s", sim.active_forces())
+    log.info("numerics.preset: %s; requirements: %s", scene.numerics.preset, requirements_line(scene))
     if resume:
         stage[0] = "restoring the checkpoint"
         from demcouple.io.checkpoint import restore

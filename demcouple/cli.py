@@ -199,8 +199,73 @@ def cmd_check(args) -> int:
         print(scene.material_summary())
     if scene.height_warning():
         print(f"demcouple: warning: {scene.height_warning()}", file=sys.stderr)
+    measured = None
+    if args.measure is not None:
+        if not args.measure > 0:
+            return _error(f"--measure {args.measure:g}: give the simulated time units to time (> 0), e.g. --measure 1")
+        measured = _measure_cost(scene, args.measure)
+    for line in _numerics_report(scene, measured):  # TOML comments: the output stays a loadable scene
+        print(f"# {line}")
     print(scene.to_toml(), end="")
     return 0
+
+
+def _numerics_report(scene, measured: dict | None = None) -> list[str]:
+    """check's lines on the numerics preset, its knobs, its expected error, the switches of the scene and the
+    projected wall time (issue 13 items 4 and 5)."""
+    from demcouple.scene import presets
+    from demcouple.scene.requirements import requirements
+
+    name = scene.numerics.preset
+    lines = [f"numerics.preset = {name}" + (" (the defaults)" if name == "balanced" else "")]
+    for row in presets.knob_report(scene):
+        if row["preset_value"] is None:
+            lines.append(f"  {row['key']} = {row['value']} (not set by the preset)")
+        elif row["overridden"]:
+            lines.append(f"  {row['key']} = {row['value']} (overridden: the preset sets {row['preset_value']})")
+        else:
+            lines.append(f"  {row['key']} = {row['value']} (set by the preset)")
+    lines.append(f"expected error: {presets.expected_error(name, scene.physics.s)}")
+    lines.append("requirements:")
+    lines += [f"  {s}" for s in requirements(scene)]
+    steps = presets.particle_steps(scene)
+    if measured is not None:
+        cost, source = measured["cpu_s_per_particle_step"], measured["source"]
+        what = "wall s per particle-step, measured now"
+    else:
+        cost, source = presets.STORED_COST["cpu_s_per_particle_step"], presets.STORED_COST["source"]
+        what = "CPU s per coupled particle-step, stored"
+    lines.append(f"projected wall time: {steps * cost / 60:.3g} min on one core = {steps:.3g} particle-steps "
+                 f"({scene.domain.n_particles_resolved} grains x {scene.run.duration:g} / dt {scene.dt:.4g}) x "
+                 f"{cost:.3g} {what}: {source}" + ("" if measured else "; 'check --measure T' times this scene"))
+    return lines
+
+
+def _measure_cost(scene, duration: float) -> dict:
+    """Wall seconds per particle-step of a short run of ``scene`` itself (``check --measure T``): its settled bed
+    (cached), T time units with the outputs off, in a temporary folder."""
+    import tempfile
+    import time
+
+    from demcouple import api
+
+    short = scene.replace(run={"duration": float(duration), "snapshot_interval": 0.0, "vtk_interval": 0.0,
+                               "fluid_output_interval": 0.0, "checkpoint_interval": 0.0,
+                               "target_rel_error": None, "max_wall_time": 0.0})
+    bed = api.settle(short)
+    with tempfile.TemporaryDirectory() as tmp:
+        sim = api.prepare(short, tmp, bed=bed)
+        try:
+            sim.run(0.1 * duration)  # the kernels compiled and the first neighbour lists built, not timed
+            step0, t0 = sim.step, time.perf_counter()
+            sim.run()
+            wall, steps = time.perf_counter() - t0, sim.step - step0
+        finally:
+            sim.close()
+    n = short.domain.n_particles_resolved
+    return {"cpu_s_per_particle_step": wall / max(1, steps * n),
+            "source": f"this scene, {steps} steps of {n} grains in {wall:.3g} s wall (check --measure {duration:g}, "
+                      f"after {0.1 * duration:g} untimed time units)"}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -221,6 +286,8 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="validate a scene and print it fully resolved")
     c.add_argument("scene")
     c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    c.add_argument("--measure", type=float, metavar="T", help="time T time units of this scene (settled bed "
+                   "cached) for the projected wall time, instead of the stored cost per particle-step")
     c.set_defaults(func=cmd_check)
     a = sub.add_parser("analyze", help="post-process run folders (profiles, Q*, M*, z_r, dissipation, fits)",
                        add_help=False)

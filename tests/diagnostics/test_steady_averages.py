@@ -272,12 +272,11 @@ def test_simulation_reports_steady_without_flipping(make_scene, tmp_path):
     flipping record (one detector check per 5 time units, as the run loop does) say "steady: yes" from the
     first passing check on, never "not yet" again (before the fix: yes -> not yet -> yes, each with another
     t_s), and summary.json's t_steady is the last reported one."""
-    from demcouple.bed import prepare_bed
-    from demcouple.simulation import STEADY_CHECK_INTERVAL, Simulation, make_state
+    from demcouple import api
+    from demcouple.simulation import STEADY_CHECK_INTERVAL
 
     scene = make_scene(fluid={"backend": "none"})
-    bed, _, _ = prepare_bed(scene)
-    sim = Simulation(scene, make_state(scene, bed), tmp_path)
+    sim = api.prepare(scene, tmp_path)
     t, q, m = flipping_record()
     out = io.StringIO()
     bar = ProgressBar(float(t[-1]), stream=out, enabled=False)

@@ -56,8 +56,7 @@ QUIET = {"snapshot_interval": 0.0, "vtk_interval": 0.0, "fluid_output_interval":
           phases=[hypothesis.Phase.explicit, hypothesis.Phase.reuse, hypothesis.Phase.generate])
 @given(scenes)
 def test_scenes_in_the_documented_ranges_run_or_are_refused_with_a_scene_error(d):
-    from demcouple.bed import prepare_bed
-    from demcouple.simulation import Simulation, make_state
+    from demcouple import api
 
     d["run"].update(QUIET)
     try:
@@ -65,9 +64,8 @@ def test_scenes_in_the_documented_ranges_run_or_are_refused_with_a_scene_error(d
     except SceneError as exc:
         assert "\n" not in str(exc)
         return
-    bed, _, _ = prepare_bed(scene)
     with tempfile.TemporaryDirectory() as run_dir:
-        sim = Simulation(scene, make_state(scene, bed), run_dir)
+        sim = api.prepare(scene, run_dir)
         steps = 2 * scene.fluid.coupling_interval + 1  # two fluid solves after the one at rest
         sim.run(steps * scene.dt)
         sim.close()
