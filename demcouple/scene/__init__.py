@@ -34,6 +34,8 @@ This module is the facade: import from ``demcouple.scene``. The package (one job
     overrides.py     the ``section.key=value`` overrides (``--set``): apply_overrides
     loader.py        load_scene (file -> overrides -> validated Scene)
     compat.py        keys added after run folders were written (old folders load and resume)
+    presets.py       numerics.preset: the fast / balanced / accurate knobs, their measured errors, costs
+    requirements.py  the forces and diagnostics a scene switches on, with reasons (run.log, check)
 
 The scene imports nothing from ``demcouple.dem``: the contact-time closed forms it validates dt with are in
 ``demcouple.contact_time``.

@@ -13,6 +13,7 @@ LATER_KEYS: dict[tuple[str, ...], Any] = {
     ("fluid", "openfoam", "picard_max"): 30,
     ("fluid", "openfoam", "picard_tolerance"): 1e-7,
     ("fluid", "openfoam", "predictor"): "newton",
+    ("numerics", "preset"): "balanced",  # issue 13 item 4
 }
 
 

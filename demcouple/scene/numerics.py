@@ -8,7 +8,8 @@ from demcouple import constants as C
 from demcouple import contact_time as _closed_forms
 from demcouple.scene.defaults import DEFAULT_SKIN
 from demcouple.scene.physics import Physics
-from demcouple.scene.validation import _err, _range, _Section
+from demcouple.scene.presets import DEFAULT_PRESET, PRESETS
+from demcouple.scene.validation import _choice, _err, _range, _Section
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -23,9 +24,12 @@ class Numerics(_Section):
     skin: float = DEFAULT_SKIN  # [d] Verlet skin
     threads: int = 1  # 1 = serial kernels (fastest for small beds); > 1 = parallel kernels; 0 = all cores
     tangential_stiffness_ratio: float = C.TANGENTIAL_STIFFNESS_RATIO  # [-] k_t/k_n
+    preset: str = DEFAULT_PRESET  # "fast" | "balanced" | "accurate": fills in knobs not given (scene/presets.py)
 
     def _validate(self) -> None:
         k = self._key
+        _choice(k("preset"), self.preset, list(PRESETS),
+                meaning="the numerics preset (balanced = the defaults, docs/scene_reference.md)")
         if isinstance(self.stiffness, str):
             if self.stiffness != "auto":
                 raise _err(k("stiffness"), self.stiffness, 'must be "auto" or a positive number [rho_p g~ d^2]')

@@ -20,6 +20,7 @@ from demcouple.scene.fluid import Fluid
 from demcouple.scene.material import Material
 from demcouple.scene.numerics import Numerics
 from demcouple.scene.physics import Physics
+from demcouple.scene.presets import apply_preset
 from demcouple.scene.run_control import RunControl
 from demcouple.scene.validation import SceneError, _build, _err, _field_names, _range, _unknown
 
@@ -324,6 +325,7 @@ def scene_from_dict(d: Mapping[str, Any]) -> Scene:
             for sub in value:
                 if sub not in names:
                     raise _unknown(key, str(sub), names)
+    d = apply_preset(d)  # numerics.preset fills in the knobs the scene does not give (scene/presets.py)
     physics = dict(d.get("physics", {}))
     material = None
     if d.get("material") is not None:
