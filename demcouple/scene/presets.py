@@ -3,7 +3,8 @@
 A preset fills in the knobs the speed-accuracy trade varies (``benchmarks/trade.py``) wherever the scene (or a
 ``--set``) does not give them: an explicit key always wins. ``"balanced"`` is exactly the defaults of the scene
 sections (it sets nothing), so a scene without the key, or with ``preset = "balanced"``, runs bit-identically
-to one before presets existed.
+to one before presets existed. The preset is applied when a scene is loaded (``scene_from_dict``, ``load_scene``,
+``--set``, sweep points); ``Scene.replace(numerics={"preset": ...})`` changes only the key, not the knobs.
 
 Why these settings (physics arguments; the measured errors replace them when the trade has run):
 

@@ -134,3 +134,19 @@ def test_each_preset_runs_a_few_steps(name, tmp_path):
     log = (tmp_path / "run" / "run.log").read_text()
     assert f"numerics.preset: {name}; requirements: contacts on" in log
     assert ("onthefly_profiles off" in log) == (name == "fast")
+
+
+def test_check_measure_times_the_scene_itself(tmp_path):
+    scene = tmp_path / "tiny.toml"
+    scene.write_text('[physics]\ns = 2.65\nGa = 50.0\nTheta = 0.2\n[domain]\ndims = "quasi2d"\nlength = 10.0\n'
+                     f'bed_layers = 3.0\nheight = 30.0\n[run]\nduration = 1.0\nbed_cache = "{tmp_path / "beds"}"\n')
+    r = subprocess.run([sys.executable, "-m", "demcouple", "check", str(scene), "--measure", "0.5"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    m = re.search(r"projected wall time: .* x (\S+) wall s per particle-step, measured now: this scene, (\d+) steps "
+                  r"of (\d+) grains in (\S+) s wall", r.stdout)
+    assert m and int(m.group(2)) > 0 and float(m.group(1)) == pytest.approx(
+        float(m.group(4)) / (int(m.group(2)) * int(m.group(3))), rel=0.02)
+    r = subprocess.run([sys.executable, "-m", "demcouple", "check", str(scene), "--measure", "0"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "--measure" in r.stderr
