@@ -120,8 +120,13 @@ def expected_error(name: str, s: float, path: Path | None = None) -> str:
         return f"{reg}: {NOT_MEASURED}"
     cost = row.get("cost_per_time_unit_s")
     cost_text = "n/a" if cost is None else f"{float(cost):.3g} s per time unit"
-    return (f"{reg}: Q* {_fmt_err(row.get('Q_star_rel_err'))}, M* {_fmt_err(row.get('M_star_rel_err'))} "
-            f"(relative to the reference), cost {cost_text}; source: {row.get('source', '?')}")
+    def err(name):
+        sigma = row.get(f"{name}_rel_err_sigma")
+        return _fmt_err(row.get(f"{name}_rel_err")) + ("" if sigma is None else f" +- {_fmt_err(sigma)}")
+
+    seeds = f", {row['n_seeds']} seeds" if row.get("n_seeds") is not None else ""
+    return (f"{reg}: Q* {err('Q_star')}, M* {err('M_star')} (relative to the reference{seeds}), cost {cost_text}; "
+            f"source: {row.get('source', '?')}")
 
 
 def particle_steps(scene) -> float:

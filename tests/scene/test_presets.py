@@ -99,6 +99,11 @@ def test_expected_error_is_read_from_presets_json_or_not_measured(tmp_path):
     assert "Q* 3.1 %" in line and "M* 1.2 %" in line and "2.5 s per time unit" in line and "abc123" in line
     assert presets.expected_error("fast", 2000.0, path) == f"aeolian: {presets.NOT_MEASURED}"
     assert presets.expected_error("accurate", 2.65, path) == f"fluvial: {presets.NOT_MEASURED}"
+    path.write_text(json.dumps({"accurate": {"aeolian": {  # with the error bars and seeds trade_analysis adds
+        "Q_star_rel_err": 0.01, "M_star_rel_err": 0.02, "cost_per_time_unit_s": 40.0, "Q_star_rel_err_sigma": 0.005,
+        "M_star_rel_err_sigma": None, "n_seeds": 4, "source": "def456"}}}))
+    line = presets.expected_error("accurate", 2000.0, path)
+    assert "Q* 1 % +- 0.5 %" in line and "M* 2 % (relative" in line and "4 seeds" in line and "40 s per time unit" in line
 
 
 def test_check_prints_the_preset_its_knobs_the_error_and_the_projected_wall_time():
