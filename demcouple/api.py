@@ -230,13 +230,15 @@ def settle(scene, *, progress: bool = False, stop: StopRequest | None = None) ->
 
 
 def prepare(scene, out_dir, *, bed=None, resume: bool = False, outputs: bool = False, progress: bool = False,
-            stop: StopRequest | None = None, fluid=None, stage: list | None = None):
+            stop: StopRequest | None = None, fluid=None, stage: list | None = None, from_run=None):
     """The live ``Simulation`` of ``scene`` in ``out_dir``, ready to ``run()``: what ``run`` builds.
 
     ``bed``: a ``SettledBed`` or ``Bed`` to start from (default: ``settle(scene)``); ``resume``: start from the
     checkpoint in ``out_dir`` instead (restored); ``outputs``: open run.h5 / VTK (a resumed run appends after the
     checkpoint's samples); ``fluid``: a fluid backend object instead of the scene's. Does not touch the folder
     otherwise (``run`` writes scene.resolved.toml). The caller closes the Simulation (``sim.close()``).
+    ``from_run``: a run folder (or a ``continuation.Source``) whose final state the Simulation starts from
+    (demcouple/continuation.py: grains, springs and the fluid profile; the clock at t = 0).
     ``stage`` (internal, the CLI's): a one-element list naming what is being done, for failure messages.
     """
     stage = stage if stage is not None else [""]
@@ -248,8 +250,14 @@ def prepare(scene, out_dir, *, bed=None, resume: bool = False, outputs: bool = F
 
     stage[0] = "describing the scene"
     describe(scene)
-    meta = arrays = None
-    if resume:
+    meta = arrays = source = None
+    if from_run is not None:
+        stage[0] = "reading the source run"
+        from demcouple.continuation import Source, bed_of, load_source
+
+        source = from_run if isinstance(from_run, Source) else load_source(from_run, scene)
+        bed = bed_of(source)
+    elif resume:
         stage[0] = "reading the checkpoint"
         from demcouple.bed import Bed
         from demcouple.io.checkpoint import load_checkpoint
@@ -274,9 +282,19 @@ def prepare(scene, out_dir, *, bed=None, resume: bool = False, outputs: bool = F
         from demcouple.io.checkpoint import restore
 
         restore(sim, meta, arrays)
+    fluid_start = None
+    if source is not None:
+        stage[0] = "taking the source run's state"
+        from demcouple.continuation import transfer
+
+        fluid_start = transfer(sim, source)
     if outputs:
         stage[0] = "opening the outputs"
         sim.open_outputs(counts=meta["counts"] if resume else None)
+    if source is not None:
+        from demcouple.continuation import after_outputs
+
+        after_outputs(sim, source, fluid_start)
     return sim
 
 
@@ -343,12 +361,23 @@ def run(scene, out_dir, *, resume: bool = False, progress: bool = True, force: b
     one-element list naming what is being done, for the CLI's failure messages. Raises the exceptions of the
     module docstring.
 
-    ``from_run``: the place for issue 13's continuation (start from another run folder's final state); not built.
+    ``from_run``: a run folder whose final state (its checkpoint.npz) the new run starts from, with ``scene``'s
+    physics (demcouple/continuation.py); refused before the folder is touched when the domain, the grains or the
+    contact model differ (``ContinuationError``, a ``SceneError``) or it has no checkpoint (``CheckpointError``).
     """
-    if from_run is not None:
-        raise NotImplementedError("run(..., from_run=RUN_DIR): continuing from another run is issue 13")
     stage = stage if stage is not None else [""]
     out = Path(out_dir)
+    source = None
+    if from_run is not None:
+        from demcouple.scene import SceneError
+
+        if resume or scene is None:
+            raise SceneError("from_run (--from): give a scene and a new run folder; a resumed run continues its own "
+                             "checkpoint")
+        from demcouple.continuation import load_source
+
+        stage[0] = "reading the source run"
+        source = load_source(from_run, scene)
     if resume:
         if scene is None:
             from demcouple.scene import SceneError
@@ -364,13 +393,15 @@ def run(scene, out_dir, *, resume: bool = False, progress: bool = True, force: b
         except OSError as exc:
             raise RunFolderError(f"{out}: cannot write the run folder ({exc.strerror or exc}); choose another "
                                  f"folder", exists=False) from exc
-        return _run(scene, out, resume, progress, stop, stage)
+        return _run(scene, out, resume, progress, stop, stage, source)
     with _RunLog(out / "run.log"):
-        return _run(scene, out, resume, progress, stop, stage)
+        return _run(scene, out, resume, progress, stop, stage, source)
 
 
-def _run(scene, out: Path, resume: bool, progress: bool, stop: StopRequest | None, stage: list) -> dict:
-    sim = prepare(scene, out, resume=resume, outputs=True, progress=progress, stop=stop, stage=stage)
+def _run(scene, out: Path, resume: bool, progress: bool, stop: StopRequest | None, stage: list,
+         source=None) -> dict:
+    sim = prepare(scene, out, resume=resume, outputs=True, progress=progress, stop=stop, stage=stage,
+                  from_run=source)
     from demcouple.io.checkpoint import save_checkpoint
     from demcouple.progress import ProgressBar
 
@@ -386,6 +417,10 @@ def _run(scene, out: Path, resume: bool, progress: bool, stop: StopRequest | Non
             sim.progress.close()
         stage[0] = "writing summary.json"
         summary = sim.write_summary(reason)
+        if source is not None or resume:  # a continued run (or its resumption) names its source
+            from demcouple.continuation import record_in_summary
+
+            record_in_summary(sim, summary)
         stage[0] = "closing the outputs"
         sim.close()
     if failure is not None:

@@ -99,6 +99,8 @@ def cmd_run(args) -> int:
         bad = [o for o in args.set if not o.startswith("run.")]
         if bad:
             return _error(f"--set {bad[0]}: a resumed run may only change [run] keys (e.g. run.duration)")
+        if getattr(args, "from_run", None) is not None:
+            return _error("give either --resume DIR or --from RUN_DIR (a resumed run continues its own checkpoint)")
     else:
         if args.scene is None or args.out is None:
             return _error("'demcouple run' needs SCENE and --out DIR (or --resume DIR)")
@@ -125,7 +127,8 @@ def _run(scene, out: Path, resume: bool, args) -> int:
     log = logging.getLogger("demcouple")
     try:
         summary = api_run(scene, out, resume=resume, progress=not args.quiet, force=args.force, stop=stop.request,
-                          on_folder=lambda folder: _setup_logging(folder, args.quiet), stage=stage)
+                          on_folder=lambda folder: _setup_logging(folder, args.quiet), stage=stage,
+                          from_run=getattr(args, "from_run", None))
     except RunFolderError as exc:
         return _error(str(exc) if exc.exists else f"--out {exc}")
     except RunInterrupted as exc:
@@ -280,6 +283,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a scene key, e.g. --set physics.Theta=0.1 (repeatable)")
     r.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
     r.add_argument("--force", action="store_true", help="overwrite a run folder that already holds a run")
+    r.add_argument("--from", dest="from_run", metavar="RUN_DIR",
+                   help="start from the final state of the run in RUN_DIR (its checkpoint.npz) with this scene's "
+                        "physics; same domain, grains and contact model (docs/sweeps.md, 'Continuing from "
+                        "another run')")
     r.add_argument("--fluid", choices=("builtin", "openfoam", "none"), help="override fluid.backend")
     r.add_argument("--quiet", action="store_true", help="no progress bar, warnings and errors only")
     r.set_defaults(func=cmd_run)

@@ -97,8 +97,9 @@ def test_run_refuses_a_folder_that_holds_a_run(reference, overrides):
     with pytest.raises(demcouple.RunFolderError, match="already holds a run"):
         demcouple.run(demcouple.load_scene(SCENE, overrides), out, progress=False)
     assert (out / "summary.json").read_text() == before
-    with pytest.raises(NotImplementedError, match="issue 13"):
+    with pytest.raises(demcouple.RunFolderError, match="already holds a run"):  # from_run: issue 13, built
         demcouple.run(demcouple.load_scene(SCENE, overrides), out, from_run=out)
+    assert (out / "summary.json").read_text() == before
 
 
 def test_resume_without_a_checkpoint_is_a_checkpoint_error(tmp_path, overrides):

@@ -184,6 +184,15 @@ class RunFileWriter:
             self.file.swmr_mode = True
         self.file.flush()
 
+    def record_source(self, source: dict) -> None:
+        """A continued run (demcouple/continuation.py): the source run's ``path``, scene ``fingerprint``, final
+        ``time`` and ``step`` as root attributes ``continued_from`` (JSON) and ``continued_from_<key>``."""
+        f = self.file
+        f.attrs["continued_from"] = json.dumps(source)
+        for key in ("path", "fingerprint", "time", "step"):
+            f.attrs["continued_from_" + key] = source[key]
+        f.flush()
+
     def counts(self) -> dict:
         """Sample counts (for checkpoints)."""
         f = self.file
@@ -480,6 +489,12 @@ class RunFileReader:
     def attribute(self, name: str, default: str = "") -> str:
         """A root attribute as text (``code_version``, ``scene_toml``, ``scene_json``, ``units``)."""
         return _as_str(self.file.attrs[name]) if name in self.file.attrs else default
+
+    @property
+    def continued_from(self) -> dict | None:
+        """The source run of a continued run (``RunFileWriter.record_source``), None for a run from a bed."""
+        text = self.attribute("continued_from")
+        return json.loads(text) if text else None
 
     @property
     def scene(self) -> dict:

@@ -8,7 +8,10 @@ cluster Dask runs on; the workers must see OUT and the bed cache on a shared fil
 per distinct ``bed.bed_key`` runs first, the points of that bed after it (the bed cache is written atomically, so
 the points then read it instead of settling it again). A worker that dies mid-point has its point rescheduled by
 Dask on another worker, where it resumes from its checkpoint (or starts afresh when it had none); a point that
-fails is reported with its reason and stops nothing else. Progress (done / running / failed, ETA) goes to
+fails is reported with its reason and stops nothing else. With ``[sweep] continue_along`` a point of a series is
+submitted with its predecessor's task as an argument, so that Dask starts it only once that one has finished (a
+predecessor that failed or was interrupted leaves it not run); it starts from the predecessor's folder
+(``run_point``'s ``from_run``) and needs no bed. Progress (done / running / failed, ETA) goes to
 ``progress`` (stderr) one line per change.
 """
 from __future__ import annotations
@@ -179,6 +182,14 @@ def _row(point: SweepPoint, record: dict, previous: dict | None = None) -> dict:
     return row
 
 
+def _series_depth(points: dict[str, SweepPoint], name: str) -> int:
+    """How many predecessors a point has in its [sweep] continue_along series (0: it starts from its bed)."""
+    depth, previous = 0, points[name].previous
+    while previous is not None:
+        depth, previous = depth + 1, points[previous].previous
+    return depth
+
+
 def _start_cluster(scheduler: str | None, workers: int | None):
     from distributed import Client, LocalCluster
 
@@ -208,7 +219,8 @@ def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: i
     table = out / TABLE_NAME
     previous = read_table(table)
     result = SweepResult(out)
-    points = {p.name: SweepPoint(p.name, p.values, _with_absolute_bed_cache(p.scene)) for p in sweep.points}
+    points = {p.name: SweepPoint(p.name, p.values, _with_absolute_bed_cache(p.scene), p.previous)
+              for p in sweep.points}
     order = list(points)
 
     def save() -> None:
@@ -260,17 +272,26 @@ def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: i
             beds: dict[str, Any] = {}
             client.subscribe_topic(tasks.EVENT_TOPIC, on_event)
             for name in todo:
-                group = _bed_group(points[name].scene)
-                if group is not None and group not in beds:
+                group = None if points[name].previous else _bed_group(points[name].scene)  # a series' later
+                if group is not None and group not in beds:  # points start from their predecessor, not a bed
                     beds[group] = client.submit(tasks.prepare_bed, points[name].scene.to_toml(), group,
                                                 key=f"sweep-bed-{group}-{token}", pure=False)
                     beds[group].add_done_callback(lambda _f, g=group: prog.bed_ended(g))
-            for name in todo:
-                group = _bed_group(points[name].scene)
+            submitted: dict[str, Any] = {}
+            for name in sorted(todo, key=lambda n: _series_depth(points, n)):  # a predecessor before its next
+                previous = points[name].previous
+                group = None if previous else _bed_group(points[name].scene)
+                from_run = after = None
+                if previous is not None:  # [sweep] continue_along: starts once its predecessor has finished
+                    from_run = str(points_dir / previous)
+                    after = submitted.get(previous) or ({"point": previous, "status": "failed",
+                                                         "reason": result.rows[previous].get("reason", "")}
+                                                        if previous in result.failed else None)
                 fut = client.submit(tasks.run_point, name, str(points_dir / name), points[name].scene.to_toml(),
-                                    beds.get(group), str(running_dir), token, key=f"sweep-point-{name}-{token}",
-                                    pure=False)
+                                    beds.get(group), str(running_dir), token, from_run, after,
+                                    key=f"sweep-point-{name}-{token}", pure=False)
                 futures[fut] = name
+                submitted[name] = fut
             prog.report(force=True)
             _collect(client, futures, points, result, prog, save)
     except BaseException as exc:

@@ -13,11 +13,19 @@ A sweep file is TOML (docs/sweeps.md)::
     physics.Ga = [50.0, 5.0]
     [[points]]                            # points added as they are (after the grid's)
     physics.Theta = 0.05
+    [sweep]                               # optional: series that continue from each other (docs/sweeps.md)
+    continue_along = "physics.Theta"      # each point starts from the previous point's final state ...
+    order = "descending"                  # ... along this key, from the largest value down (or "ascending")
 
 Every point's scene is built and validated at load (``load_sweep``); any problem is a ``SweepError`` whose one-line
 message names the key. A point's folder name (``SweepPoint.name``) is made from the values of the keys the file
 varies (those in [grid], [[zip]] and [[points]]), in the order the file names them, so it is stable across
 invocations of the same file.
+
+With ``[sweep] continue_along = KEY``, the points that agree in every other varying key form a series ordered by
+KEY (``order``): each point's ``previous`` is the point before it, whose final state it starts from
+(``demcouple.run(..., from_run=...)``, demcouple/continuation.py); the first of a series starts from its bed. The
+successive scenes must share the domain, grains and contact model (checked at load, a SweepError naming the key).
 """
 from __future__ import annotations
 
@@ -40,7 +48,9 @@ else:  # pragma: no cover - Python 3.10 only
 
 __all__ = ["SweepError", "SweepPoint", "Sweep", "load_sweep", "sweep_from_dict", "point_name"]
 
-TOP_LEVEL_KEYS = ("base", "set", "grid", "zip", "points")
+TOP_LEVEL_KEYS = ("base", "set", "grid", "zip", "points", "sweep")
+SWEEP_OPTIONS = ("continue_along", "order")
+ORDERS = ("descending", "ascending")
 MAX_NAME_LENGTH = 200  # [characters] longer folder names end in a hash instead
 _UNSAFE = re.compile(r"[^A-Za-z0-9._+=-]")
 
@@ -54,20 +64,25 @@ class SweepError(ValueError):
 
 @dataclass(frozen=True)
 class SweepPoint:
-    """One point: its folder ``name``, the ``values`` of the varying keys (dotted key -> value) and its ``scene``."""
+    """One point: its folder ``name``, the ``values`` of the varying keys (dotted key -> value) and its ``scene``;
+    ``previous``: the name of the point whose final state it starts from ([sweep] continue_along), else None."""
 
     name: str
     values: dict[str, Any]
     scene: Any = field(repr=False)
+    previous: str | None = None
 
 
 @dataclass(frozen=True)
 class Sweep:
-    """A loaded sweep: the varying ``keys`` (in the file's order) and the ``points`` (in the sweep's order)."""
+    """A loaded sweep: the varying ``keys`` (in the file's order) and the ``points`` (in the sweep's order);
+    ``continue_along``/``order``: the [sweep] series (None: every point starts from its bed)."""
 
     keys: tuple[str, ...]
     points: tuple[SweepPoint, ...]
     source: str = ""
+    continue_along: str | None = None
+    order: str = "descending"
 
 
 def _flatten(table: Mapping, prefix: str = "") -> dict[str, Any]:
@@ -286,7 +301,59 @@ def sweep_from_dict(data: Mapping[str, Any], folder: str | os.PathLike = ".", ov
         except SceneError as exc:
             raise SweepError(f"point {name}: {exc}") from None
         points.append(SweepPoint(name, dict(values), scene))
-    return Sweep(tuple(named), tuple(points), source)
+    along, order = _sweep_options(data.get("sweep", {}), named)
+    if along is not None:
+        points = _series(points, along, order)
+    return Sweep(tuple(named), tuple(points), source, along, order)
+
+
+def _sweep_options(table: Any, named: list[str]) -> tuple[str | None, str]:
+    """([sweep] continue_along or None, order), validated."""
+    if not isinstance(table, Mapping):
+        raise SweepError(f"sweep = {_toml_text(table)}: must be a table [sweep] (continue_along, order)")
+    for key in table:
+        if key not in SWEEP_OPTIONS:
+            raise SweepError(f"sweep.{key}: unknown option (valid: {', '.join(SWEEP_OPTIONS)})")
+    order = table.get("order", "descending")
+    if order not in ORDERS:
+        raise SweepError(f"sweep.order = {_toml_text(order)}: must be \"descending\" or \"ascending\"")
+    along = table.get("continue_along")
+    if along is None:
+        if "order" in table:
+            raise SweepError("sweep.order: needs sweep.continue_along, the key the series is ordered by")
+        return None, order
+    if not isinstance(along, str) or along not in named:
+        varied = ", ".join(named) or "none"
+        raise SweepError(f"sweep.continue_along = {_toml_text(along)}: must name a key the sweep varies "
+                         f"(varied: {varied})")
+    return along, order
+
+
+def _series(points: list[SweepPoint], along: str, order: str) -> list[SweepPoint]:
+    """The points with ``previous`` set: a series per combination of the other varying keys, ordered by ``along``;
+    the successive scenes checked for a continuation (demcouple.continuation.check_compatible)."""
+    from demcouple.continuation import ContinuationError, check_compatible
+
+    groups: dict[str, list[SweepPoint]] = {}
+    for p in points:
+        value = p.values.get(along)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise SweepError(f"sweep.continue_along = \"{along}\": point {p.name} has "
+                             f"{'no value' if value is None else _toml_text(value)} for it; the series key needs a "
+                             f"number at every point")
+        rest = json.dumps({k: v for k, v in p.values.items() if k != along}, sort_keys=True, default=str)
+        groups.setdefault(rest, []).append(p)
+    previous: dict[str, str] = {}
+    for members in groups.values():
+        members = sorted(members, key=lambda p: p.values[along], reverse=(order == "descending"))
+        for before, p in zip(members, members[1:]):
+            try:
+                check_compatible(before.scene, p.scene, before.name)
+            except ContinuationError as exc:
+                raise SweepError(f"sweep.continue_along: point {p.name} cannot start from {before.name}: {exc}") \
+                    from None
+            previous[p.name] = before.name
+    return [SweepPoint(p.name, p.values, p.scene, previous.get(p.name)) for p in points]
 
 
 def load_sweep(path: str | os.PathLike, overrides: Iterable[str] = ()) -> Sweep:

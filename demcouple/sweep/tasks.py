@@ -153,12 +153,16 @@ def _announce(name: str, event: str = "start") -> str:
 
 
 def run_point(name: str, run_dir: str, scene_toml: str, bed: dict | None = None,
-              running_dir: str | None = None, token: str = "") -> dict:
+              running_dir: str | None = None, token: str = "", from_run: str | None = None,
+              after: dict | None = None) -> dict:
     """Run one point into its folder: skip it if finished, resume it from its checkpoint, or start it afresh.
 
     ``bed``: the record of the ``prepare_bed`` task of the point's bed (None: none was needed). While it runs,
     ``running_dir/<name>.json`` says where (host, pid, worker). ``token``: the sweep invocation's, which
-    ``request_stop`` must name. Returns a record: point, status ("done",
+    ``request_stop`` must name. ``from_run``: the folder of the point it continues from ([sweep] continue_along;
+    a fresh start begins from that run's final state, a resumed one from its own checkpoint); ``after``: that
+    point's record (the Dask dependency; None when it had finished before this invocation): unless it is "done"
+    this point does not run ("failed" or "interrupted" as the predecessor). Returns a record: point, status ("done",
     "failed", "interrupted"), reason, action ("done", "resume", "fresh", "foreign"), summary (summary.json or
     None), wall_s (this task's wall time [s]), worker.
     """
@@ -177,6 +181,14 @@ def run_point(name: str, run_dir: str, scene_toml: str, bed: dict | None = None,
         if bed is not None and not bed.get("ok", False):
             record["reason"] = f"bed preparation failed: {bed.get('reason', '?')}"
             return record
+        if after is not None and after.get("status") != "done":
+            previous = after.get("point", "?")
+            if after.get("status") == "interrupted":
+                record["status"] = "interrupted"
+                record["reason"] = f"waits for {previous} (interrupted); run the sweep again to resume them"
+            else:
+                record["reason"] = f"not run: the point it continues from, {previous}, failed"
+            return record
         import demcouple
 
         scene = scene_from_toml(scene_toml)
@@ -188,7 +200,9 @@ def run_point(name: str, run_dir: str, scene_toml: str, bed: dict | None = None,
         if state != "done":
             stop = demcouple.StopRequest()
             _current_stop = (token, stop)
-            demcouple.run(scene, run_dir, resume=(state == "resume"), progress=False, force=True, stop=stop)
+            resume = state == "resume"
+            demcouple.run(scene, run_dir, resume=resume, progress=False, force=True, stop=stop,
+                          from_run=None if resume else from_run)
         record["status"] = "done"
     except Exception as exc:
         if type(exc).__name__ == "RunInterrupted":
