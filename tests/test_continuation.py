@@ -190,3 +190,29 @@ def test_the_docs_series_sweep_file_loads(tmp_path):
         from demcouple.continuation import check_compatible
 
         check_compatible(auto, demcouple.load_scene(ROOT / "examples" / "aeolian.toml", {"physics.Theta": 0.05}))
+
+
+def test_another_fluid_grid_solves_the_first_profile_afresh(source, overrides, tmp_path, caplog):
+    meta, arrays, _ = load_checkpoint(source)
+    scene = demcouple.load_scene(SCENE, {**overrides, "physics.Theta": 0.2, "fluid.grid_dz": 0.1})
+    with caplog.at_level("INFO", logger="demcouple"):
+        sim = demcouple.api.prepare(scene, tmp_path / "next", from_run=source)
+    try:
+        assert sim.fluid_profile is None and sim.last_boundary_step == -1  # the run loop solves it at t = 0
+        assert np.array_equal(sim.state.position, arrays["position"])
+        assert "fluid: fresh solve (the fluid grids differ)" in caplog.text
+    finally:
+        sim.close()
+
+
+def test_a_series_point_does_not_run_after_its_predecessor_failed_or_stopped(tmp_path):
+    from demcouple.sweep import tasks
+
+    toml = demcouple.load_scene(SCENE, TINY).to_toml()
+    rec = tasks.run_point("b", str(tmp_path / "b"), toml, None, None, "", str(tmp_path / "a"),
+                          {"point": "a", "status": "failed", "reason": "x"})
+    assert rec["status"] == "failed" and "continues from, a, failed" in rec["reason"]
+    rec = tasks.run_point("b", str(tmp_path / "b"), toml, None, None, "", str(tmp_path / "a"),
+                          {"point": "a", "status": "interrupted"})
+    assert rec["status"] == "interrupted" and "waits for a" in rec["reason"]
+    assert not (tmp_path / "b").exists()
