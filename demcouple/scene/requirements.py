@@ -5,8 +5,9 @@ on, decided once at load from the scene alone, each with its reason.
 start ("requirements: ..."), ``demcouple check`` prints them. Each switch is the decision the code already takes
 from the same scene keys (this module names it, it does not add a second rule), so no default run changes a
 number. Not switched off, on purpose: drag at Theta = 0 (Stokes damping toward the fluid at rest is physics)
-and the fluid solve at Theta = 0 (the settling grains' drag drives the fluid, so u = 0 holds only for a bed
-at rest: skipping the solve would change the numbers).
+and the fluid solve at Theta = 0 (grains moving streamwise, e.g. a collapsing or bouncing bed, drag the fluid,
+so u = 0 holds only while every v_x = 0: skipping the solve would change the numbers; tests/scene/
+test_requirements.py measures it).
 """
 from __future__ import annotations
 
@@ -39,7 +40,7 @@ def requirements(scene) -> list[Switch]:
         out.append(Switch("drag", True, f"fluid.backend = {fl.backend}" + (
             ": at Theta = 0 it damps the grains toward the fluid at rest (Stokes drag)" if ph.Theta == 0 else "")))
         out.append(Switch("fluid_solve", True, f"{fl.backend} every {fl.coupling_interval} DEM steps" + (
-            "; kept at Theta = 0: the grains' drag drives the fluid" if ph.Theta == 0 else "")))
+            "; kept at Theta = 0: grains moving streamwise drag the fluid" if ph.Theta == 0 else "")))
     inv2s = 1.0 / (2.0 * ph.s)
     if not fl.enabled:
         am = "no fluid"

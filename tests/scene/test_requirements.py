@@ -77,3 +77,20 @@ def test_the_switches_are_what_the_simulation_does(sections, tmp_path):
     finally:
         sim.close()
     assert str(sw["contacts"]) in requirements_line(scene)
+
+
+def test_at_theta_zero_moving_grains_drive_the_fluid_so_its_solve_is_kept(tmp_path):
+    """The claim behind keeping fluid_solve at Theta = 0: u = 0 holds only for grains at rest. Poured grains
+    collapsing onto the bed (run.settle = false) gain streamwise velocities in their collisions and drag the fluid
+    (measured: max |u| 0.04 sqrt(g~ d) at t = 1, 0.4 at t = 2), so skipping the solve would change the numbers.
+    While every grain has v_x = 0 (the first 0.2 time units here) the solve does return u = 0 exactly."""
+    scene = _scene(physics={"Theta": 0.0})
+    sim = api.prepare(scene, tmp_path)
+    try:
+        sim.run(0.2)
+        assert not sim.state.velocity[:, 0].any() and not sim.fluid_profile.u.any()
+        sim.run(1.0)
+        u = sim.fluid_profile.u
+    finally:
+        sim.close()
+    assert float(abs(u).max()) > 1e-3
