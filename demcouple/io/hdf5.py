@@ -168,7 +168,8 @@ class RunFileWriter:
                     ("phi", max(nf - 1, 0), "-", "particle volume fraction per cell"),
                     ("tau_f", max(nf - 1, 0), "rho_p g~ d", "fluid shear stress per cell"),
                     ("drag_force_density", max(nf - 1, 0), "rho_p g~", "f_x: drag on grains per volume")):
-                _ds(fl, name, (0, size), (None, size), "f8", (16, max(size, 1)), units, desc)
+                # no fluid (backend none): zero-width rows; h5py wants every chunk dimension <= maxshape
+                _ds(fl, name, (0, size), (None, max(size, 1)), "f8", (16, max(size, 1)), units, desc)
             if self._profiles is not None:
                 _create_profiles(f, self._profiles)
             self.file.swmr_mode = True

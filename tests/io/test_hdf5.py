@@ -336,3 +336,16 @@ def test_a_snapshot_or_row_cut_by_a_kill_is_not_counted(tmp_path, short):
         last = r.snapshot(n - 1)
         np.testing.assert_array_equal(last["position"], snaps[n - 1]["position"])
         np.testing.assert_array_equal(last["contact_force"], snaps[n - 1]["contact_force"])
+
+
+def test_a_run_without_fluid_opens_its_run_file(tmp_path):
+    """fluid.backend = none has no fluid grid: /fluid holds zero-width profile datasets. Before the fix h5py
+    refused their chunk shape (16, 1) for a (0, 0) dataset and every vacuum run stopped with exit 1 while
+    opening the outputs."""
+    radius = np.full(4, 0.5)
+    w = RunFileWriter(tmp_path / "run.h5", scene_toml="", scene_json="{}", code_version="t", radius=radius,
+                      mass=radius**3, fixed=np.zeros(4, dtype=np.int32), z_faces=None)
+    w.close()
+    with h5py.File(tmp_path / "run.h5", "r") as f:
+        assert f["fluid/z"].shape == (0,)
+        assert f["fluid/u"].shape == (0, 0) and f["fluid/phi"].shape == (0, 0)
