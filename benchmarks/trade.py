@@ -345,8 +345,7 @@ def main(argv: list[str] | None = None) -> int:
         return status
     import trade_analysis
 
-    written = trade_analysis.write_results(out, results, regimes=args.regimes,
-                                           source=source)
+    written = trade_analysis.write_results(out, results, source=source)  # every regime under OUT
     for p in written:
         print(f"trade: wrote {p}")
     return status

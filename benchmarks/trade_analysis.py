@@ -114,7 +114,8 @@ def regime_table(manifest: dict, rows: dict[str, dict]) -> list[dict]:
             errors = [_float(r.get(err)) for r in done] if err else None
             st[q], st[q + "_sigma"], _ = seed_mean(values, errors)
         if done and not math.isfinite(st["z_r"]):
-            st["note"] = "z_r not determined (no on-the-fly profiles): M* is the provisional time-series rule"
+            st["note"] = ("z_r not determined (too few or no on-the-fly profile rows): M* is the provisional "
+                          "time-series rule")
         failed = [rows.get(p["name"], {}) for p in pts if rows.get(p["name"], {}).get("status") != "done"]
         reasons = sorted({(r.get("status") or "not run") + (": " + r["reason"] if r.get("reason") else "")
                           for r in failed})
