@@ -14,7 +14,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from demcouple.diagnostics.bed_surface import ZR_WINDOW, reference_height
-from demcouple.diagnostics.dissipation import energy_balance_residual, eq2_power_input
+from demcouple.diagnostics.energy_balance import energy_balance_residual, eq2_power_input
 from demcouple.diagnostics.steady_averages import mean_with_error
 
 from .profiles import BinningRule, Profiles, ProfileAccumulator, make_edges

@@ -4,12 +4,12 @@ The dissipation rates of paper Eq. (2), D^c = (1/Δ) <Σ_i F^ci_(x v_z)> and D^d
 (symmetrised: F_(x v_z) = (F_x v_z + F_z v_x)/2), are dominated by collisions that last ~t_c, so snapshots
 every 0.5 time units sample them too sparsely to test ½ Q* = D^c* + D^d* to 5 % (docs/results/README.md).
 They are summed here at every step and written as interval means to the time series; ``energy_balance_residual``
-is the balance of Eq. (2) formed from them (summary.json and postprocess use this one formula).
+(diagnostics/energy_balance.py) is the balance of Eq. (2) formed from them (summary.json and postprocess use
+this one formula).
 """
-import math
-
 from demcouple._jit import jit
 from demcouple.coupling.power_laws import added_mass_force, symmetric_power  # noqa: F401 (re-exported)
+from demcouple.diagnostics.energy_balance import energy_balance_residual, eq2_power_input  # noqa: F401 (re-exported)
 
 
 @jit
@@ -32,24 +32,3 @@ def symmetric_power_sums(contact_force, fluid_force, velocity, velocity_before, 
         dc += symmetric_power(contact_force[i, 0], contact_force[i, 2], vx, vz)
         dd += symmetric_power(fdx, fdz, vx, vz)
     return dc, dd
-
-
-def eq2_power_input(Q_star, slope_deg=0.0):
-    """Left side of paper Eq. (2) on a bed inclined by alpha: Q* cos(alpha) / 2 [rho_p g~ d sqrt(s g~ d)].
-
-    Q_star: float or array; slope_deg: alpha [deg], positive downhill (Physics.slope_deg).
-    """
-    return 0.5 * Q_star * math.cos(math.radians(slope_deg))
-
-
-def energy_balance_residual(Q_star, D_c_star, D_d_star, slope_deg=0.0):
-    """Relative residual of paper Eq. (2), (Q* cos(alpha)/2 - D^c* - D^d*) / (Q* cos(alpha)/2).
-
-    The one formula of summary.json's ``energy_balance_residual`` and ``postprocess``'s ``balance_residual``;
-    the residual is homogeneous, so Q, D^c, D^d may be in any one unit. NaN when Q* cos(alpha)/2 is 0 or not
-    finite (no transport: the relative residual is undefined).
-    """
-    half = eq2_power_input(Q_star, slope_deg)
-    if not (math.isfinite(half) and half != 0.0):
-        return float("nan")
-    return float((half - D_c_star - D_d_star) / half)

@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from demcouple.diagnostics.bed_surface import ROW_FIELDS, bed_surface_from_rows  # noqa: F401 (ROW_FIELDS: callers)
-from demcouple.diagnostics.dissipation import energy_balance_residual
+from demcouple.diagnostics.energy_balance import energy_balance_residual
 from demcouple.diagnostics.steady_averages import detect_steady_state, hold_steady_state, mean_with_error
 
 log = logging.getLogger(__name__)
