@@ -9,7 +9,8 @@ Part 2 (issue 12 item 2): one step's coupling work as ``Simulation`` did it with
 ``apply_drag``, ``deposit_to_cells``, the added-mass velocity change in NumPy, ``symmetric_power_sums``, called
 from Python with the array views it made) against the one-pass kernel ``coupled_step.coupled_step_column``, on
 the example's grid (0.05 d cells to 20 d, 508 cells) for 850 and 10038 grains in a bed and transport layer,
-interleaved, CPU time; both give the same bits (checked here too).
+interleaved, CPU time; both give the same bits (checked here too); and the one call with the opt-in prefix
+deposit (``averaging.deposit_to_cells_prefix``, the same to ~1e-12).
 """
 import math
 import sys
@@ -152,35 +153,44 @@ def step_separate(c):
                                 c["added_mass"], DT)
 
 
-def step_fused(c):
+def step_fused(c, work=None):
     return coupled_step.coupled_step_column(
         c["position"], c["velocity"], c["velocity_before"], c["force"], c["radius"], c["inv_mass"], c["fixed"],
         c["added_mass"], c["faces"], c["u"], c["area"], RHO_F, NU, C_INF, RE_C, DT, c["u_at"], c["ff"], c["beta"],
-        c["acc"][0], c["acc"][1], c["acc"][2], c["change"], True, None)
+        c["acc"][0], c["acc"][1], c["acc"][2], c["change"], True, work)
 
 
 def step_main(repeats=7):
     print("\none step's coupling work (interpolation + drag + deposit + added-mass change + dissipation sums), "
           f"CPU us per step, best of {repeats} interleaved blocks")
-    print(f"{'grains':>7s} {'separate':>9s} {'one-pass':>9s} {'speed-up':>9s} {'deposit':>8s} {'same bits':>9s}")
+    print(f"{'grains':>7s} {'separate':>9s} {'one-call':>9s} {'speed-up':>9s} {'deposit':>8s} {'same bits':>9s} "
+          f"{'prefix':>8s} {'speed-up':>9s} {'prefix deposit alone':>21s}")
     for n in (850, 10038):
-        a, b = step_case(n), step_case(n)
+        a, b, c = step_case(n), step_case(n), step_case(n)
+        work = np.zeros((9, c["faces"].size))
         same = step_separate(a) == step_fused(b) and all(
             np.array_equal(a[k], b[k]) for k in ("velocity", "ff", "beta", "u_at", "acc", "change"))
         calls = max(20, 200000 // n)
-        best = {"separate": math.inf, "one-pass": math.inf, "deposit": math.inf}
+        best = {"separate": math.inf, "one-pass": math.inf, "deposit": math.inf, "prefix": math.inf,
+                "prefix alone": math.inf}
         p = a["position"]
         for _ in range(repeats):
             for name, fn in (("separate", lambda: step_separate(a)), ("one-pass", lambda: step_fused(b)),
+                             ("prefix", lambda: step_fused(c, work)),
                              ("deposit", lambda: averaging.deposit_to_cells(
                                  p[:, 2], a["radius"], a["ff"][:, 0], a["beta"], a["faces"], a["area"],
-                                 a["acc"][0], a["acc"][1], a["acc"][2]))):
+                                 a["acc"][0], a["acc"][1], a["acc"][2])),
+                             ("prefix alone", lambda: averaging.deposit_to_cells_prefix(
+                                 p[:, 2], a["radius"], a["ff"][:, 0], a["beta"], a["faces"], a["area"],
+                                 a["acc"][0], a["acc"][1], a["acc"][2], work))):
                 t0 = time.process_time()
                 for _ in range(calls):
                     fn()
                 best[name] = min(best[name], (time.process_time() - t0) / calls)
         print(f"{n:7d} {best['separate'] * 1e6:9.1f} {best['one-pass'] * 1e6:9.1f} "
-              f"{best['separate'] / best['one-pass']:9.2f} {best['deposit'] * 1e6:8.1f} {str(same):>9s}")
+              f"{best['separate'] / best['one-pass']:9.2f} {best['deposit'] * 1e6:8.1f} {str(same):>9s} "
+              f"{best['prefix'] * 1e6:8.1f} {best['separate'] / best['prefix']:9.2f} "
+              f"{best['prefix alone'] * 1e6:21.1f}")
 
 
 if __name__ == "__main__":
