@@ -87,32 +87,15 @@ class StopRequest:
 
 
 # ---------------------------------------------------------------------------------------------- the scene
-def _toml_value(value: Any) -> str:
-    """A Python value as the TOML value text that ``apply_overrides`` parses back to it."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "nan"
-        return ("inf" if value > 0 else "-inf") if math.isinf(value) else repr(value)
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, (str, os.PathLike)):
-        import json
-
-        return json.dumps(os.fspath(value))
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise TypeError(f"override value {value!r}: expected a number, bool, string or list")
-
-
 def _override_strings(overrides) -> list[str]:
+    from demcouple.scene.overrides import override_text
+
     if overrides is None:
         return []
     if isinstance(overrides, str):
         return [overrides]
     if isinstance(overrides, Mapping):
-        return [f"{key}={_toml_value(value)}" for key, value in overrides.items()]
+        return [f"{key}={override_text(value)}" for key, value in overrides.items()]
     return list(overrides)
 
 

@@ -3,6 +3,9 @@ and applying them to a scene dict (``apply_overrides``)."""
 from __future__ import annotations
 
 import copy
+import json
+import math
+import os
 import sys
 from collections.abc import Iterable, Mapping
 from typing import Any
@@ -14,6 +17,38 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 
 from demcouple.scene.scene import _SECTIONS
 from demcouple.scene.validation import SceneError, _hint_args, _hints, _field_names, _Section, _unknown
+
+
+def override_text(value: Any) -> str:
+    """A Python value as the TOML value text that the override parser (``--set key=TEXT``) reads back to the
+    same value: the inverse of ``_parse_override_value`` for numbers, bools, strings, paths and lists.
+    Raises TypeError for anything else."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        return ("inf" if value > 0 else "-inf") if math.isinf(value) else repr(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, (str, os.PathLike)):
+        return json.dumps(os.fspath(value))
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(override_text(v) for v in value) + "]"
+    raise TypeError(f"override value {value!r}: expected a number, bool, string or list")
+
+
+def flatten_keys(table: Mapping, prefix: str = "") -> dict[str, Any]:
+    """{"physics": {"Theta": x}} -> {"physics.Theta": x}: nested tables as dotted key paths (the form of
+    ``--set`` keys)."""
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        name = f"{prefix}.{key}" if prefix else str(key)
+        if isinstance(value, Mapping):
+            out.update(flatten_keys(value, name))
+        else:
+            out[name] = value
+    return out
 
 
 def _parse_override_value(text: str) -> Any:

@@ -32,7 +32,6 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import math
 import os
 import re
 import sys
@@ -40,6 +39,8 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from demcouple.scene.overrides import flatten_keys, override_text
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -85,33 +86,12 @@ class Sweep:
     order: str = "descending"
 
 
-def _flatten(table: Mapping, prefix: str = "") -> dict[str, Any]:
-    """{"physics": {"Theta": x}} -> {"physics.Theta": x} (TOML's dotted keys and quoted "a.b" keys alike)."""
-    out: dict[str, Any] = {}
-    for key, value in table.items():
-        name = f"{prefix}.{key}" if prefix else str(key)
-        if isinstance(value, Mapping):
-            out.update(_flatten(value, name))
-        else:
-            out[name] = value
-    return out
-
-
 def _toml_value(value: Any) -> str:
     """A value as the TOML text that the scene's override parser reads back to the same value."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "nan"
-        return ("inf" if value > 0 else "-inf") if math.isinf(value) else repr(value)
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, str):
-        return json.dumps(value)
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise SweepError(f"value {value!r}: expected a number, bool, string or list")
+    try:
+        return override_text(value)
+    except TypeError:
+        raise SweepError(f"value {value!r}: expected a number, bool, string or list") from None
 
 
 def _format_value(value: Any) -> str:
@@ -211,7 +191,7 @@ def sweep_from_dict(data: Mapping[str, Any], folder: str | os.PathLike = ".", ov
     fixed = data.get("set", {})
     if not isinstance(fixed, Mapping):
         raise SweepError(f"set = {_toml_text(fixed)}: must be a table [set] of scene keys, e.g. run.duration = 100")
-    fixed = _flatten(fixed)
+    fixed = flatten_keys(fixed)
     for key in fixed:
         _check_key(key, "set")
 
@@ -230,7 +210,7 @@ def sweep_from_dict(data: Mapping[str, Any], folder: str | os.PathLike = ".", ov
     grid = data.get("grid", {})
     if not isinstance(grid, Mapping):
         raise SweepError(f"grid = {_toml_text(grid)}: must be a table [grid] of key = [values]")
-    for key, values in _flatten(grid).items():
+    for key, values in flatten_keys(grid).items():
         claim(key, "grid")
         axes.append(([key], [(v,) for v in _axis_values("grid", key, values)]))
 
@@ -243,7 +223,7 @@ def sweep_from_dict(data: Mapping[str, Any], folder: str | os.PathLike = ".", ov
         where = f"zip[{i}]"
         if not isinstance(table, Mapping) or not table:
             raise SweepError(f"{where}: must be a table of key = [values], e.g. physics.s = [2.65, 2000.0]")
-        flat = _flatten(table)
+        flat = flatten_keys(table)
         columns = []
         for key, values in flat.items():
             claim(key, where)
@@ -270,7 +250,7 @@ def sweep_from_dict(data: Mapping[str, Any], folder: str | os.PathLike = ".", ov
         where = f"points[{i}]"
         if not isinstance(table, Mapping) or not table:
             raise SweepError(f"{where}: must be a table of key = value, e.g. physics.Theta = 0.1")
-        flat = _flatten(table)
+        flat = flatten_keys(table)
         for key, value in flat.items():
             if key in fixed:
                 raise SweepError(f"{where}.{key}: the key is also in [set]; a key is either fixed or varied")

@@ -16,6 +16,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from demcouple.scene.overrides import flatten_keys
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - Python 3.10 only
@@ -66,24 +68,13 @@ def finished(summary: dict | None, scene) -> bool:
     return reason in FINISHED_REASONS
 
 
-def _flat(d: dict, prefix: str = "") -> dict[str, Any]:
-    out = {}
-    for key, value in d.items():
-        name = f"{prefix}.{key}" if prefix else str(key)
-        if isinstance(value, dict):
-            out.update(_flat(value, name))
-        else:
-            out[name] = value
-    return out
-
-
 def _scene_difference(old, new) -> str | None:
     """The first key outside [run] in which two scenes differ, as 'key = old there, new here', else None."""
     a, b = old.to_dict(), new.to_dict()
     for d in (a, b):
         d.pop("run", None)
         d.pop("resolved", None)
-    fa, fb = _flat(a), _flat(b)
+    fa, fb = flatten_keys(a), flatten_keys(b)
     for key in list(fb) + [k for k in fa if k not in fb]:
         if fa.get(key, "(absent)") != fb.get(key, "(absent)"):
             return f"{key} = {fa.get(key, '(absent)')!r} there, {fb.get(key, '(absent)')!r} in the sweep"
@@ -128,9 +119,10 @@ def prepare_bed(scene_toml: str, name: str = "") -> dict:
     t0 = time.monotonic()
     _announce(name, "bed")
     try:
-        from demcouple.bed import prepare_bed as _prepare_bed
+        from demcouple.api import settle
 
-        _bed, cache, reused = _prepare_bed(scene_from_toml(scene_toml))
+        settled = settle(scene_from_toml(scene_toml))
+        cache, reused = settled.cache, settled.reused
         return {"ok": True, "cache": str(cache), "reused": bool(reused), "wall_s": time.monotonic() - t0}
     except Exception as exc:
         return {"ok": False, "reason": one_line(exc), "wall_s": time.monotonic() - t0}
