@@ -93,10 +93,11 @@ class Simulation:
         self.profile_sums = ProfileSums.from_scene(scene, state)  # on-the-fly box profiles, None when off
         self.beta = np.zeros(n)
         self.u_at_grain = np.zeros(n)
-        # step 5 in one call (coupling/coupled_step.py, same bits); False = the separate kernels
-        self.fused_coupling = True
-        # opt-in (issue 12 item 2): the O(1)-per-grain deposit of a single column (averaging.deposit_to_cells_prefix,
-        # the same shares to ~1e-12, not the same bits); with fused_coupling only
+        # opt-in (issue 12 item 2): step 5 in one call (coupling/coupled_step.py, same bits as the separate kernels;
+        # measured no faster: 0.85-1.32x, slower at 10^4 grains, benchmarks/README.md), so off by default
+        self.fused_coupling = False
+        # opt-in: the O(1)-per-grain deposit of a single column (averaging.deposit_to_cells_prefix, the same shares
+        # to ~1e-12, not the same bits; 1.7-2x less coupling work), through the one call
         self.prefix_deposit = False
         self._prefix_scratch = None
         self.fluid_profile: FluidProfile | None = None  # the column (x-averaged for an x-z channel)
@@ -304,11 +305,11 @@ class Simulation:
 
     def _apply_fluid_forces(self) -> tuple[float, float] | None:
         """Step 5 of ``run``: u at the grains, drag relaxation, deposit, added-mass bookkeeping. With
-        ``fused_coupling`` (the default) one kernel call that also returns this step's dissipation sums
-        (coupling/coupled_step.py, the same bits as the separate kernels); else the separate kernels and None
-        (``run`` then calls ``symmetric_power_sums``)."""
+        ``fused_coupling`` or ``prefix_deposit`` (opt-in) one kernel call that also returns this step's
+        dissipation sums (coupling/coupled_step.py, the same bits as the separate kernels unless prefix_deposit);
+        else (the default) the separate kernels and None (``run`` then calls ``symmetric_power_sums``)."""
         s, ph = self.state, self.scene.physics
-        if self.fused_coupling:
+        if self.fused_coupling or self.prefix_deposit:
             self.n_accumulated += 1  # the deposit of this step (as in _deposit)
             if self.n_columns == 1:
                 return coupled_step_column(

@@ -61,6 +61,7 @@ def test_simulation_step_with_the_prefix_deposit(make_scene, tmp_path):
         for prefix in (False, True):
             for a, b in zip((s.velocity, sim.phi_sum, sim.f_sum, sim.b_sum, sim.velocity_change_x), saved):
                 a[:] = b
+            sim.fused_coupling = True  # the one call, with the slice deposit, then with the prefix deposit
             sim.prefix_deposit = prefix
             sums = sim._apply_fluid_forces()
             results.append([np.array(sums), s.velocity.copy(), sim.fluid_force.copy(), sim.phi_sum.copy(),
