@@ -36,11 +36,15 @@ def bed_cache(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def make_scene(bed_cache):
-    """``make_scene(physics={...}, domain={...}, ...)``: a small quasi-2D fluvial scene with overrides."""
+    """``make_scene(physics={...}, domain={...}, ...)``: a small quasi-2D fluvial scene with overrides.
+
+    The session's bed cache unless the test names its own ``run.bed_cache`` (a test that checks what settling
+    writes needs an empty cache: the shared one may already hold its bed from an earlier test).
+    """
 
     def factory(**sections):
         d = _merge(SMALL_SCENE, sections)
-        d.setdefault("run", {})["bed_cache"] = bed_cache
+        d.setdefault("run", {}).setdefault("bed_cache", bed_cache)
         return scene_from_dict(d)
 
     return factory
