@@ -96,13 +96,14 @@ class Simulation:
         # opt-in (issue 12 item 2): step 5 in one call (coupling/coupled_step.py, same bits as the separate kernels;
         # measured no faster: 0.85-1.32x, slower at 10^4 grains, benchmarks/README.md), so off by default
         self.fused_coupling = False
-        # opt-in: the O(1)-per-grain deposit of a single column (averaging.deposit_to_cells_prefix, the same shares
-        # to ~1e-12, not the same bits; 1.7-2x less coupling work), through the one call
-        self.prefix_deposit = False
         self._prefix_scratch = None
         self.fluid_profile: FluidProfile | None = None  # the column (x-averaged for an x-z channel)
         # x-z channel (fluid.openfoam.dims = 2): nx columns; the flow the grains feel is fluid_velocity_xz
         self.n_columns = int(self.fluid.nx) if self.fluid is not None else 1
+        # fluid.deposit = "prefix" (the default): the O(1)-per-grain deposit of a single column
+        # (averaging.deposit_to_cells_prefix, the same shares to ~1e-12, not the same bits; 1.7-2x less coupling
+        # work), through the one call; an x-z channel deposits slice by slice
+        self.prefix_deposit = scene.fluid.deposit == "prefix" and self.n_columns == 1
         self.channel_profile = None  # last ChannelProfile of an x-z channel (outputs)
         self.fluid_velocity_xz: np.ndarray | None = None  # (nx, n_cells + 1) [sqrt(g~ d)]
         if self.fluid is not None:

@@ -153,7 +153,7 @@ def last_cell(faces, zc, r, k0):
 
 @jit
 def deposit_to_cells_prefix(z, radius, weight_x, weight_b, faces, area, phi_out, f_out, b_out, work):
-    """``deposit_to_cells`` at O(1) per grain: the same shares to rounding (not the same bits), opt-in.
+    """``deposit_to_cells`` at O(1) per grain: the same shares to rounding (not the same bits); the column's default (``fluid.deposit``).
 
     A cell k strictly inside sphere i (both faces within [z_i − r_i, z_i + r_i]) gets
     V_ik = π [(r_i² − z_i²) D1_k + z_i D2_k − D3_k / 3], D_p,k = faces[k+1]^p − faces[k]^p, i.e. per-grain

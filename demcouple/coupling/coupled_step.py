@@ -10,8 +10,8 @@ gives the same numbers as the five kernels one after the other: the same operati
 grain, the same additions in the same order per cell and per sum (tests/coupling/test_coupled_step.py checks
 the bits against the separate kernels). It saves the per-call argument handling of five kernel calls and the
 NumPy temporaries (views of ``position[:, 2]``, the velocity change) of every step, not the deposit's work:
-~2r/Δz slices per grain, 80 % of the coupling (benchmarks/coupling_kernels.py). The opt-in prefix deposit
-(``averaging.deposit_to_cells_prefix``, ``Simulation.prefix_deposit``) is what cuts that.
+~2r/Δz slices per grain, 80 % of the coupling (benchmarks/coupling_kernels.py). The prefix deposit
+(``averaging.deposit_to_cells_prefix``, ``fluid.deposit = "prefix"``, the column's default) is what cuts that.
 
 Layers: the per-grain laws stay where they are (``interpolate_velocity``'s formula is ``column_velocity``,
 ``drag_beta``, ``deposit_sphere``, ``added_mass_force``, ``symmetric_power``); the loops are here.
@@ -98,7 +98,7 @@ def coupled_step_column(position, velocity, velocity_before, contact_force, radi
     ``apply_drag``. Writes velocity (mobile rows), u_at_grain (N,), fluid_force (N, 3), beta (N,); adds to
     phi_out, f_out, b_out (n_cells,) and, when feed_added_mass, v_x − v_x(before) to velocity_change_x (N,).
     prefix_work: None = the exact-slice deposit (``deposit_to_cells``, the same bits as the separate kernels);
-    a (9, n_cells + 1) zero array = ``deposit_to_cells_prefix`` (O(1) per grain, the same to ~1e-12, opt-in).
+    a (9, n_cells + 1) zero array = ``deposit_to_cells_prefix`` (O(1) per grain, the same to ~1e-12; the column's default).
     Returns (Σ F^c_(x v_z), Σ F^d_(x v_z)) over mobile grains, as ``symmetric_power_sums``.
 
     Two passes inside the call: the per-grain work, then the deposit (measured: one loop doing both was

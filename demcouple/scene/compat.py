@@ -14,6 +14,7 @@ LATER_KEYS: dict[tuple[str, ...], Any] = {
     ("fluid", "openfoam", "picard_tolerance"): 1e-7,
     ("fluid", "openfoam", "predictor"): "newton",
     ("numerics", "preset"): "balanced",  # issue 13 item 4
+    ("fluid", "deposit"): "slices",  # issue 12 item 2: older runs deposited slice by slice
 }
 
 

@@ -74,6 +74,11 @@ class Fluid(_Section):
     R_c: float = C.MIXING_LENGTH_RC  # [-] mixing-length damping constant (Eq. S3)
     tolerance: float = 1e-8  # [-] relative residual of the nonlinear column solve
     max_iterations: int = 200  # nonlinear iterations of the column solve
+    # how the grains' volume and drag go onto the column's cells (Eq. S1-S2 sources): "prefix" = each grain's
+    # exact sphere-slice integral from a prefix sum, O(1) per grain (the same shares as "slices" to ~1e-12 of
+    # the largest cell value; 1.7-2x less coupling work, benchmarks/README.md); "slices" = one sphere slice per
+    # cell the grain crosses (~2r/dz slices, every run before issue 12). An x-z channel always uses slices.
+    deposit: str = "prefix"
     openfoam: OpenFOAMOptions = field(default_factory=OpenFOAMOptions)
 
     def _validate(self) -> None:
@@ -94,6 +99,8 @@ class Fluid(_Section):
         _range(k("tolerance"), self.tolerance, 0.0, 1.0, lo_open=True, hi_open=True,
                meaning="the solver tolerance")
         _range(k("max_iterations"), self.max_iterations, 1, meaning="the iteration limit")
+        _choice(k("deposit"), self.deposit, ["prefix", "slices"],
+                meaning="how grains are deposited onto the column's cells")
 
     @property
     def enabled(self) -> bool:

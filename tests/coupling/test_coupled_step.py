@@ -143,11 +143,11 @@ def test_one_pass_equals_the_brute_force_oracle(feed):
 
 @pytest.mark.parametrize("added_mass", [True, False])
 def test_simulation_with_the_one_pass_step_is_bit_identical(make_scene, tmp_path, added_mass):
-    """Simulation.fused_coupling (the default) against the separate kernels: the same trajectory, fluid
-    accumulators, dissipation sums and added-mass bookkeeping after several coupling intervals."""
+    """Simulation.fused_coupling (opt-in) against the separate kernels, both with the slice deposit: the same
+    trajectory, fluid accumulators, dissipation sums and added-mass bookkeeping after several coupling intervals."""
     from demcouple import api
 
-    scene = make_scene(physics={"Theta": 0.3, "added_mass": added_mass})
+    scene = make_scene(physics={"Theta": 0.3, "added_mass": added_mass}, fluid={"deposit": "slices"})
     runs = []
     for fused_on in (False, True):
         sim = api.prepare(scene, tmp_path / f"run_{fused_on}")

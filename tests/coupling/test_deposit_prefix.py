@@ -47,7 +47,7 @@ def test_prefix_deposit_equals_the_quadrature_oracle():
 
 
 def test_simulation_step_with_the_prefix_deposit(make_scene, tmp_path):
-    """Simulation.prefix_deposit (opt-in): one coupled step from the same state gives the exact-slice step's
+    """Simulation.prefix_deposit (fluid.deposit = "prefix", the default): one coupled step from the same state gives the exact-slice step's
     accumulators to ~1e-12 and the same grain velocities, forces and dissipation sums bit for bit."""
     from demcouple import api
 
@@ -74,3 +74,27 @@ def test_simulation_step_with_the_prefix_deposit(make_scene, tmp_path):
     for a, b in zip(exact[3:], prefix[3:]):
         assert np.abs(a).max() > 0.0
         np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-11 * np.abs(a).max())
+
+
+def test_the_scene_chooses_the_deposit(make_scene, tmp_path):
+    """``fluid.deposit``: "prefix" (the default) turns the prefix deposit on for the column, "slices" off; a
+    short run with each stays within round-off growth of the other (the same shares, not the same bits)."""
+    from demcouple import api
+    from demcouple.scene import SceneError
+
+    sims = {}
+    for deposit in ("prefix", "slices"):
+        overrides = {} if deposit == "prefix" else {"fluid": {"deposit": "slices"}}
+        sim = api.prepare(make_scene(physics={"Theta": 0.3}, **overrides), tmp_path / deposit)
+        try:
+            assert sim.prefix_deposit is (deposit == "prefix")
+            sim.run(0.2)
+        finally:
+            sim.close()
+        sims[deposit] = sim
+    a, b = sims["prefix"], sims["slices"]
+    assert a.step == b.step > 0
+    scale = np.abs(b.state.position).max()
+    np.testing.assert_allclose(a.state.position, b.state.position, rtol=0, atol=1e-9 * scale)
+    with pytest.raises(SceneError, match="fluid.deposit"):
+        make_scene(fluid={"deposit": "exact"})

@@ -3,6 +3,7 @@ that does not measure wall time (issue 11: the module moves must not change a si
 
     python tests/reference/pipeline_fingerprint.py RUN_DIR --write FINGERPRINT.json   # make a run, store
     python tests/reference/pipeline_fingerprint.py RUN_DIR --compare FINGERPRINT.json # make a run, compare
+    ... --set fluid.deposit=slices                                                    # extra overrides
 
 The run: ``examples/fluvial.toml`` for 3 time units with a snapshot, a fluid profile, a profile row and a VTK
 frame every time unit, its own bed cache (so the bed is settled by the code under test).
@@ -26,8 +27,9 @@ OVERRIDES = ["run.duration=3", "run.snapshot_interval=1", "run.vtk_interval=1", 
 WALL_KEYS = {"wall_seconds", "dem_seconds", "fluid_seconds", "coupling_seconds", "code_version"}
 
 
-def make_run(run_dir: Path) -> None:
-    sets = [*OVERRIDES, f"run.bed_cache={run_dir.parent / (run_dir.name + '_beds')}"]
+def make_run(run_dir: Path, extra: list[str] | tuple[str, ...] = ()) -> None:
+    """The run of the fingerprint (``OVERRIDES``), plus ``extra`` overrides (``key=value``)."""
+    sets = [*OVERRIDES, *extra, f"run.bed_cache={run_dir.parent / (run_dir.name + '_beds')}"]
     cmd = [sys.executable, "-m", "demcouple", "run", str(ROOT / "examples" / "fluvial.toml"), "--out",
            str(run_dir), "--quiet", "--force"]
     for s in sets:
@@ -79,14 +81,16 @@ def main(argv=None) -> int:
     g.add_argument("--write", type=Path)
     g.add_argument("--compare", type=Path)
     p.add_argument("--no-run", action="store_true", help="fingerprint an existing run folder")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="an override on top of OVERRIDES (stored in the written file)")
     a = p.parse_args(argv)
     if not a.no_run:
-        make_run(a.run_dir)
+        make_run(a.run_dir, a.set)
     fp = fingerprint(a.run_dir)
     if a.write:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
                                 text=True).stdout.strip()
-        a.write.write_text(json.dumps({"commit": commit, "overrides": OVERRIDES, **fp}, indent=1, sort_keys=True)
+        a.write.write_text(json.dumps({"commit": commit, "overrides": [*OVERRIDES, *a.set], **fp}, indent=1, sort_keys=True)
                            + "\n")
         print(f"{len(fp['h5'])} datasets, {len(fp['summary'])} summary numbers -> {a.write}")
         return 0
