@@ -69,10 +69,13 @@ def test_resolved_scene_without_the_picard_keys_loads_with_defaults(tmp_path):
 def test_checkpoint_fingerprint_of_a_scene_is_what_it_was_before_the_picard_keys(fluid, digest):
     """--resume of an old run folder: its checkpoint holds the scene fingerprint computed before
     fluid.openfoam.picard_max, picard_tolerance and predictor existed (digests made with the scene module of
-    16b7c87); the same scene, now with the keys at their defaults, must give the same fingerprint, and a
-    non-default value a different one."""
+    16b7c87); the same scene, now with the keys at their defaults and fluid.deposit at what every older run did
+    ("slices"), must give the same fingerprint, and a non-default value a different one. The new default
+    deposit ("prefix") gives another trajectory, so another fingerprint: resume refuses it."""
     from demcouple.io.checkpoint import scene_fingerprint
 
-    assert scene_fingerprint(scene_from_dict(with_(fluid=fluid))) == digest
-    other = scene_from_dict(with_(fluid={**fluid, "openfoam": {"picard_max": 5}}))
+    old = {**fluid, "deposit": "slices"}
+    assert scene_fingerprint(scene_from_dict(with_(fluid=old))) == digest
+    assert scene_fingerprint(scene_from_dict(with_(fluid=fluid))) != digest
+    other = scene_from_dict(with_(fluid={**old, "openfoam": {"picard_max": 5}}))
     assert scene_fingerprint(other) != digest
