@@ -11,7 +11,7 @@
 Usage: python benchmarks/dem_throughput.py [--quick] [--cache DIR] [--threads N] [--no-liggghts] [--liggghts-dir DIR]
 Settled beds are cached (npz) in --cache (default demcouple_bench_cache in the system's temporary folder).
 Numba compile time is measured on a tiny system first and reported separately; every timed loop starts after a warm-up.
-Kernels are serial unless DEMCOUPLE_THREADS > 1 (demcouple/_jit.py); --threads N sets it before import.
+Kernels are serial unless --threads N > 1 (demcouple._jit.use_threads: the parallel compilation of each kernel).
 "per core" = rate / threads used. The last line is `particle_steps_per_s_per_core: <rate>` (quasi-2D bed).
 """
 from __future__ import annotations
@@ -38,7 +38,7 @@ def parse():
     p.add_argument("--quick", action="store_true", help="small beds and short runs (a smoke test)")
     p.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "demcouple_bench_cache"),
                    help="folder for settled beds")
-    p.add_argument("--threads", type=int, default=1, help="DEMCOUPLE_THREADS for this run (default 1)")
+    p.add_argument("--threads", type=int, default=1, help="threads of the kernels in parts (a)-(c) (default 1)")
     p.add_argument("--no-liggghts", action="store_true", help="skip running LIGGGHTS itself")
     p.add_argument("--liggghts-dir", type=Path, default=LIGGGHTS_DIR,
                    help="folder of bench_q2d.data.gz and run.sh (default ../shared/bench/liggghts_q2d from the repo root)")
@@ -48,8 +48,6 @@ def parse():
 
 
 ARGS = parse() if __name__ == "__main__" else None
-if ARGS is not None and ARGS.threads > 1:
-    os.environ["DEMCOUPLE_THREADS"] = str(ARGS.threads)
 
 import numba  # noqa: E402
 
@@ -80,7 +78,7 @@ def shear_drag(position, velocity, mass, fixed, tau, rate, z0, force):
 
 
 def threads_used() -> int:
-    return numba.get_num_threads() if _jit.PARALLEL else 1
+    return _jit.threads_in_use()
 
 
 # ------------------------------------------------------------------ beds
@@ -384,7 +382,8 @@ def main():
     args = ARGS
     cache = Path(args.cache)
     quick = args.quick
-    print(f"numba {numba.__version__}, kernels {'parallel' if _jit.PARALLEL else 'serial'}, "
+    _jit.use_threads(args.threads)
+    print(f"numba {numba.__version__}, kernels {'parallel' if threads_used() > 1 else 'serial'}, "
           f"threads used {threads_used()} (per core = rate / threads), machine cores {os.cpu_count()}")
     # --- compile time (tiny system, not in any timed part)
     t0 = time.perf_counter()

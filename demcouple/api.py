@@ -20,14 +20,14 @@ A lower-level entry for code that needs the live ``Simulation`` (benchmarks timi
 ``settle(scene)`` (the cached settled bed) and ``prepare(scene, out_dir, bed=...)`` → ``Simulation``, which
 ``run`` itself uses.
 
-This module imports no Numba kernel at import time: ``numerics.threads`` is applied (``_set_threads``) before
-the first kernel module is imported, inside ``prepare``.
+This module imports no Numba kernel at import time (``import demcouple`` stays light). ``numerics.threads`` is
+resolved per run from the grain count and applied to the thread that runs it (``_set_threads``, in ``settle`` and
+``prepare``).
 """
 from __future__ import annotations
 
 import logging
 import math
-import os
 import shutil
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -124,14 +124,13 @@ def open_run(run_dir):
 
 
 # ---------------------------------------------------------------------------------------------- the run
-def _set_threads(scene) -> None:
-    """``numerics.threads``: must happen before the kernels are imported (demcouple._jit)."""
-    if scene.numerics.threads != 1:
-        import numba
+def _set_threads(scene) -> tuple[int, str]:
+    """``numerics.threads`` resolved from the grain count (``Numerics.resolved_threads``) and applied to the
+    kernels this thread runs (``demcouple._jit.use_threads``): (thread count, why), which ``prepare`` logs."""
+    from demcouple._jit import use_threads
 
-        threads = scene.numerics.threads or numba.config.NUMBA_NUM_THREADS
-        os.environ.setdefault("DEMCOUPLE_THREADS", str(threads))
-        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    threads, why = scene.numerics.resolved_threads(scene.domain.n_particles_resolved)
+    return use_threads(threads), why
 
 
 def describe(scene) -> None:
@@ -227,7 +226,7 @@ def prepare(scene, out_dir, *, bed=None, resume: bool = False, outputs: bool = F
     stage = stage if stage is not None else [""]
     out = Path(out_dir)
     stage[0] = "loading the kernels"
-    _set_threads(scene)
+    threads, threads_why = _set_threads(scene)
     from demcouple.scene.requirements import requirements_line  # issue 13 item 5: the switches, with reasons
     from demcouple.simulation import Simulation, make_state
 
@@ -260,6 +259,7 @@ def prepare(scene, out_dir, *, bed=None, resume: bool = False, outputs: bool = F
         stop.attach(sim)
     log.info("active forces: %s", sim.active_forces())
     log.info("numerics.preset: %s; requirements: %s", scene.numerics.preset, requirements_line(scene))
+    log.info("threads: %d (%s)", threads, threads_why)
     if resume:
         stage[0] = "restoring the checkpoint"
         from demcouple.io.checkpoint import restore

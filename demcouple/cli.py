@@ -231,6 +231,8 @@ def _numerics_report(scene, measured: dict | None = None) -> list[str]:
     lines.append(f"expected error: {presets.expected_error(name, scene.physics.s)}")
     lines.append("requirements:")
     lines += [f"  {s}" for s in requirements(scene)]
+    threads, why = scene.numerics.resolved_threads(scene.domain.n_particles_resolved)
+    lines.append(f"threads: {threads} ({why})")
     steps = presets.particle_steps(scene)
     if measured is not None:
         cost, source = measured["cpu_s_per_particle_step"], measured["source"]

@@ -49,3 +49,7 @@ RANDOM_CLOSE_PACKING_2D_DISKS = 0.82  # [-] area fraction of 2D disks, Berryman 
 TOP_RISE_PER_U_STAR_SQUARED = 1.7  # [-] issue 10: tops at 300 d reached at Theta = 0.087, s = 2000 (>= 1.66)
 AUTO_HEIGHT_MARGIN = 2.0  # [-]
 AUTO_HEIGHT_MIN_HEADROOM = 50.0  # [d]
+
+# --- Threads: numerics.threads = "auto" (issue 12 item 3; scene/numerics.py resolved_threads) ---
+# Below this many grains the kernels run serially, at or above it on every core. MEASUREMENT PENDING.
+THREADS_AUTO_MIN_GRAINS = 20_000  # [grains]

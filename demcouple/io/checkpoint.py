@@ -42,6 +42,9 @@ def scene_fingerprint(scene) -> str:
     d.pop("run", None)
     d.pop("resolved", None)
     d["seed"] = scene.run.seed
+    # the thread count changes no bit (tests/dem/test_parallel_kernels.py); hashed as the 1 of every checkpoint
+    # written before numerics.threads = "auto" became the default, so those still match
+    d["numerics"]["threads"] = 1
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
 

@@ -1,6 +1,7 @@
 """The ``[numerics]`` section: contact stiffness, time step (automatic from the contact time), skin, threads."""
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -22,7 +23,7 @@ class Numerics(_Section):
     dt: float | str = "auto"  # [sqrt(d/g~)] or "auto"
     dt_fraction: float = C.DEFAULT_DT_FRACTION  # [-] auto dt = fraction * t_c(smallest pair)
     skin: float = DEFAULT_SKIN  # [d] Verlet skin
-    threads: int = 1  # 1 = serial kernels (fastest for small beds); > 1 = parallel kernels; 0 = all cores
+    threads: int | str = "auto"  # "auto" (resolved_threads), 1 = serial kernels, > 1 = that many threads, 0 = all cores
     tangential_stiffness_ratio: float = C.TANGENTIAL_STIFFNESS_RATIO  # [-] k_t/k_n
     preset: str = DEFAULT_PRESET  # "fast" | "balanced" | "accurate": fills in knobs not given (scene/presets.py)
 
@@ -47,7 +48,14 @@ class Numerics(_Section):
                meaning="the time step as a fraction of the contact time", fix="default 0.05")
         _range(k("skin"), self.skin, 0.0, 2.0, lo_open=True, meaning="the neighbour-list skin [d]",
                fix="default 0.3")
-        _range(k("threads"), self.threads, 0, meaning="the thread count", fix="1 = serial, 0 = all cores")
+        if isinstance(self.threads, str):
+            if self.threads != "auto":
+                raise _err(k("threads"), self.threads, 'must be "auto" (serial below '
+                           f'{C.THREADS_AUTO_MIN_GRAINS} grains, all cores above) or an integer >= 0 (1 = serial, '
+                           '0 = all cores)')
+        else:
+            _range(k("threads"), self.threads, 0, meaning="the thread count",
+                   fix='1 = serial, 0 = all cores, or "auto"')
         _range(k("tangential_stiffness_ratio"), self.tangential_stiffness_ratio, 0.0, 1.0, lo_open=True,
                meaning="k_t/k_n", fix="default 2/7")
 
@@ -83,3 +91,39 @@ class Numerics(_Section):
                                            physics.polydispersity,
                                            self.dt_fraction)
         return float(self.dt)
+
+    def resolved_threads(self, n_grains: int, cores: int | None = None) -> tuple[int, str]:
+        """The thread count of the kernels of a run of ``n_grains`` grains (glued ones included: the kernels
+        loop over all) on ``cores`` usable cores (default ``available_cores()``), and why.
+
+        "auto": 1 below ``constants.THREADS_AUTO_MIN_GRAINS`` (a parallel launch costs more than it saves),
+        else every core; 0: every core; n: n, at most the cores.
+        """
+        cores = available_cores() if cores is None else max(1, int(cores))
+        t = self.threads
+        if t == "auto":
+            crossover = C.THREADS_AUTO_MIN_GRAINS
+            if n_grains < crossover or cores == 1:
+                why = (f"{n_grains} grains < {crossover}, the measured crossover" if n_grains < crossover
+                       else "1 core available")
+                return 1, f"numerics.threads = auto: serial kernels ({why})"
+            return cores, (f"numerics.threads = auto: {n_grains} grains >= {crossover}, the measured crossover: "
+                           f"all {cores} cores")
+        if t == 0:
+            return cores, f"numerics.threads = 0: all {cores} cores"
+        if t > cores:
+            return cores, f"numerics.threads = {t}, but only {cores} cores available"
+        return t, f"numerics.threads = {t}" + (": serial kernels" if t == 1 else "")
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity), at most NUMBA_NUM_THREADS when that is set: the
+    size of numba's thread pool (numba.config.NUMBA_NUM_THREADS, without importing numba here)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    pool = os.environ.get("NUMBA_NUM_THREADS", "").strip()
+    if pool.isdigit() and int(pool) > 0:
+        cores = min(cores, int(pool))
+    return max(1, cores)
