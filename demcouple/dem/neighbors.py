@@ -220,12 +220,37 @@ def max_displacement_squared(position, reference, length, width):
     return best
 
 
+@jit
+def two_largest_displacements(position, reference, length, width):
+    """(d_1, d_2): the largest and the second-largest displacement of a grain since the list was built
+    (minimum image in periodic directions).
+
+    A pair's separation changes by at most d_i + d_j <= d_1 + d_2 (triangle inequality), so a pair that was
+    farther apart than r_i + r_j + skin at the build cannot touch while d_1 + d_2 <= skin. One fast grain
+    (a saltating grain in free flight) then uses up the skin alone instead of half of it."""
+    first = 0.0
+    second = 0.0
+    for i in range(position.shape[0]):
+        dx = minimum_image(position[i, 0] - reference[i, 0], length)
+        dy = minimum_image(position[i, 1] - reference[i, 1], width)
+        dz = position[i, 2] - reference[i, 2]
+        d2 = dx * dx + dy * dy + dz * dz
+        if d2 > first:
+            second = first
+            first = d2
+        elif d2 > second:
+            second = d2
+    return math.sqrt(first), math.sqrt(second)
+
+
 class NeighborList:
     """Owns the Verlet half list, its transpose and the per-pair tangential springs.
 
-    Rebuilt when a grain has moved more than skin/2 since the last build (then no pair can have come into
-    contact unseen). Per-pair arrays (force, torque lever, overlap) are allocated with the list so the contact
-    kernel writes each pair's slot and the post-processing can read contact forces without extra cost.
+    Rebuilt when a grain has moved more than skin/2 since the last build, or with ``two_largest_trigger`` when
+    the two largest displacements add up to more than the skin (either way no pair can have come into contact
+    unseen; ``needs_rebuild``). Per-pair arrays (force, torque lever, overlap)
+    are allocated with the list so the contact kernel writes each pair's slot and the post-processing can read
+    contact forces without extra cost.
     """
 
     def __init__(self, state, skin: float):
@@ -245,6 +270,8 @@ class NeighborList:
         self.col_pair = np.zeros(0, dtype=np.int64)
         self.reference = state.position.copy()
         self.n_builds = 0
+        # opt-in (issue 12 item 4): rebuild when d_1 + d_2 > skin instead of when any grain moved > skin/2
+        self.two_largest_trigger = False
         self.build(state)
 
     def _n_cells(self, extent: float) -> int:
@@ -294,6 +321,12 @@ class NeighborList:
         self.n_builds += 1
 
     def needs_rebuild(self, state) -> bool:
+        """True when a grain moved more than skin/2 since the build; with ``two_largest_trigger`` when the two
+        largest displacements add up to more than the skin (two_largest_displacements: the same contacts, fewer
+        builds when few grains move fast). Either way a pair not in the list may touch only after it."""
+        if self.two_largest_trigger:
+            first, second = two_largest_displacements(state.position, self.reference, self.length, self.width)
+            return first + second > self.skin
         d2 = max_displacement_squared(state.position, self.reference, self.length, self.width)
         return d2 > (0.5 * self.skin) ** 2
 
