@@ -31,13 +31,14 @@ import numpy as np
 
 from demcouple.io.hdf5 import RunFileReader, Snapshot
 from demcouple.io.summary import read_summary
-from demcouple.scene import Scene, SceneError, load_scene, scene_from_dict
+from demcouple.scene import (RESOLVED_SCENE_FILE, Scene, SceneError, load_scene, scene_from_dict,
+                             with_older_defaults)
 
 __all__ = ["RunFolder", "Snapshot", "open_run", "RUN_FILE", "SUMMARY_FILE", "SCENE_FILE"]
 
 RUN_FILE = "run.h5"
 SUMMARY_FILE = "summary.json"
-SCENE_FILE = "scene.resolved.toml"
+SCENE_FILE = RESOLVED_SCENE_FILE
 
 _UNSET = object()
 
@@ -121,11 +122,11 @@ class RunFolder:
                 data = tomllib.loads(text)
             except tomllib.TOMLDecodeError as exc:
                 raise SceneError(f"{self.path / RUN_FILE}: scene_toml attribute: invalid TOML: {exc}") from None
-            return scene_from_dict(data), "run.h5 scene_toml"
+            return scene_from_dict(with_older_defaults(data)), "run.h5 scene_toml"
         data = self.scene_dict
         if not data:
             raise SceneError(f"{self.path}: no {SCENE_FILE} and run.h5 stores no scene")
-        return scene_from_dict(data), "run.h5 scene_json"
+        return scene_from_dict(with_older_defaults(data)), "run.h5 scene_json"
 
     @property
     def scene_dict(self) -> dict[str, Any]:

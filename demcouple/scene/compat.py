@@ -18,6 +18,24 @@ LATER_KEYS: dict[tuple[str, ...], Any] = {
 }
 
 
+# the complete scene a run folder holds (written by the run, every key of its time): where it lacks a later key,
+# the run used that key's old value
+RESOLVED_SCENE_FILE = "scene.resolved.toml"
+
+
+def with_older_defaults(d: Mapping[str, Any]) -> dict[str, Any]:
+    """A deep copy of a run folder's complete scene dict with each ``LATER_KEYS`` entry it lacks set to the value
+    every older run used (e.g. ``fluid.deposit = "slices"``), so that the folder resumes and continues as it ran."""
+    out = copy.deepcopy(dict(d))
+    for path, old in LATER_KEYS.items():
+        node = out
+        for part in path[:-1]:
+            node = node.setdefault(part, {}) if isinstance(node, dict) else None
+        if isinstance(node, dict):
+            node.setdefault(path[-1], old)
+    return out
+
+
 def without_later_defaults(d: Mapping[str, Any]) -> dict[str, Any]:
     """A deep copy of a scene dict (``Scene.to_dict``) without the ``LATER_KEYS`` that hold their old value."""
     out = copy.deepcopy(dict(d))

@@ -77,7 +77,8 @@ class Fluid(_Section):
     # how the grains' volume and drag go onto the column's cells (Eq. S1-S2 sources): "prefix" = each grain's
     # exact sphere-slice integral from a prefix sum, O(1) per grain (the same shares as "slices" to ~1e-12 of
     # the largest cell value; 1.7-2x less coupling work, benchmarks/README.md); "slices" = one sphere slice per
-    # cell the grain crosses (~2r/dz slices, every run before issue 12). An x-z channel always uses slices.
+    # cell the grain crosses (~2r/dz slices, every run before issue 12, scene.compat.LATER_KEYS). An x-z channel
+    # always uses slices.
     deposit: str = "prefix"
     openfoam: OpenFOAMOptions = field(default_factory=OpenFOAMOptions)
 

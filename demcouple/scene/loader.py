@@ -11,13 +11,17 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
+from demcouple.scene.compat import RESOLVED_SCENE_FILE, with_older_defaults
 from demcouple.scene.overrides import apply_overrides
 from demcouple.scene.scene import Scene, scene_from_dict
 from demcouple.scene.validation import SceneError
 
 
 def load_scene(path: str | os.PathLike, overrides: Iterable[str] = ()) -> Scene:
-    """Read a scene TOML file, apply CLI overrides and validate (SceneError on any problem)."""
+    """Read a scene TOML file, apply CLI overrides and validate (SceneError on any problem).
+
+    A run folder's ``scene.resolved.toml`` written before a key existed gets that key's old value
+    (``compat.with_older_defaults``): the folder resumes as it ran."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -29,4 +33,6 @@ def load_scene(path: str | os.PathLike, overrides: Iterable[str] = ()) -> Scene:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: invalid TOML: {exc}") from None
+    if path.name == RESOLVED_SCENE_FILE:
+        data = with_older_defaults(data)
     return scene_from_dict(apply_overrides(data, overrides))

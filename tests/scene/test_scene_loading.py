@@ -62,6 +62,20 @@ def test_resolved_scene_without_the_picard_keys_loads_with_defaults(tmp_path):
     assert load_scene(path) == scene
 
 
+def test_old_resolved_scene_without_the_deposit_key_keeps_the_slice_deposit(tmp_path):
+    """A run folder's scene.resolved.toml written before fluid.deposit existed ran with the slice deposit: it
+    loads with "slices" (the folder resumes and continues as it ran); any other scene file without the key
+    gets today's default, "prefix"."""
+    text = scene_from_dict(BASE).to_toml()
+    old = "\n".join(line for line in text.splitlines() if not line.startswith("deposit ="))
+    assert old != text and "deposit" not in old
+    for name, expected in (("scene.resolved.toml", "slices"), ("my_scene.toml", "prefix")):
+        (tmp_path / name).write_text(old)
+        assert load_scene(tmp_path / name).fluid.deposit == expected
+    (tmp_path / "scene.resolved.toml").write_text(text)  # a folder written today keeps what it says
+    assert load_scene(tmp_path / "scene.resolved.toml").fluid.deposit == "prefix"
+
+
 @pytest.mark.parametrize("fluid,digest", [
     ({}, "6c85c5ea6a3081218baad647702f99c5b8943168a10d506474e6f72b5b2eeda2"),
     ({"backend": "openfoam"}, "f685d8652c6a4b4142ed10a063e5a5a94a9915fe3dd4cbcc8328bcd6f713a896"),
