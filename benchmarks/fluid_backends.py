@@ -19,6 +19,15 @@ grids of N cells resampled from the default-shaped grid (0.05 d cells up to 5 d,
   the same discrete equations, so this is solver round-off and stopping, not discretisation).
 - A last row replays the moving-bed inputs of tests/coupling/data/moving_bed_inputs.npz (two calls of a real
   coupled run, 169 cells, Ga = 50, Θ = 0.2, |u − u_prev| = 0.3–0.8 u*): cost per call and max|u_OF − u_builtin|.
+
+``--bump N`` (issue 12 item 7; ``--bump 0`` skips it): the x–z channel of examples/bump_2d.toml (25 columns x 60
+cells, 100 d, s = 2.65, Ga = 50, Θ = 0.2). The example runs (bed from the cache, today's solver: one run of
+max_iterations = 6000 SIMPLE iterations, p by PCG/DIC) for its first N coupling calls, recording each call's
+per-column φ, f, B (the example's own phi/drag, a coupled sequence from the bed at rest); the new solver (p by
+GAMG, RRE snapshots every ``rre_interval`` iterations, stop rule ``channel_tolerance`` u*) then replays the same N
+calls in a fresh case. Per call: wall s and OpenFOAM CPU s (children's process time), SIMPLE iterations and
+max over columns of max|u_new − u_today| / u*; ``--bump-reference`` adds a tightly converged replay (RRE to
+1e-7 u*, residual 1e-13) and both solvers' distance from it.
 """
 import argparse
 import sys
@@ -130,13 +139,103 @@ def moving_bed_replay(tmp):
     return np.median(t_b), np.median(t_o), (of.runs - runs0) / len(t_o), err, d["faces"].size - 1
 
 
+def _children_cpu():
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def bump_capture(n_calls, workdir):
+    """The first n_calls coupling calls of examples/bump_2d.toml with today's solver: inputs, u, cost."""
+    from demcouple import api
+    from demcouple.coupling.openfoam import OpenFOAMFluid, resample_faces
+    from demcouple.fluid.grid import scene_grid
+
+    scene = api.load_scene(ROOT / "examples" / "bump_2d.toml", ["run.vtk_interval=0"])
+    bed = api.settle(scene)
+    opts, ph = scene.fluid.openfoam, scene.physics
+    faces = resample_faces(scene_grid(scene), int(opts.n_cells))
+    fluid = OpenFOAMFluid.from_parameters(ph.rho_f, ph.nu, ph.tau, faces, workdir / "today",
+                                          nx=int(opts.nx), lx=float(scene.domain.length),
+                                          max_iterations=int(opts.max_iterations), residual=float(opts.residual),
+                                          timeout_s=1e4, kappa=float(scene.fluid.kappa),
+                                          R_c=float(scene.fluid.R_c), rre_interval=0, p_solver_2d="PCG")
+    workdir.mkdir(parents=True, exist_ok=True)
+    sim = api.prepare(scene, workdir, bed=bed, fluid=fluid)
+    rec = []
+
+    def solve_2d(phi, f, B):
+        c0, w0 = _children_cpu(), time.perf_counter()
+        prof = OpenFOAMFluid.solve_2d(fluid, phi, f, B)
+        rec.append(dict(phi=np.array(phi), f=np.array(f), B=np.array(B), u=prof.u.copy(), it=prof.iterations,
+                        wall=time.perf_counter() - w0, cpu=_children_cpu() - c0))
+        return prof
+
+    fluid.solve_2d = solve_2d
+    sim.run(scene.fluid.coupling_interval * sim.dt * (n_calls - 0.5))
+    sim.close()
+    return scene, faces, rec[:n_calls]
+
+
+def bump_replay(scene, faces, rec, run_dir, **options):
+    from demcouple.coupling.openfoam import OpenFOAMFluid
+
+    opts, ph = scene.fluid.openfoam, scene.physics
+    kw = dict(max_iterations=int(opts.max_iterations), residual=float(opts.residual))
+    kw.update(options)
+    of = OpenFOAMFluid.from_parameters(ph.rho_f, ph.nu, ph.tau, faces, run_dir, nx=int(opts.nx),
+                                       lx=float(scene.domain.length), timeout_s=1e4,
+                                       kappa=float(scene.fluid.kappa), R_c=float(scene.fluid.R_c), **kw)
+    out = []
+    for r in rec:
+        c0, w0 = _children_cpu(), time.perf_counter()
+        prof = of.solve_2d(r["phi"], r["f"], r["B"])
+        out.append(dict(u=prof.u.copy(), it=prof.iterations, wall=time.perf_counter() - w0,
+                        cpu=_children_cpu() - c0))
+    return out
+
+
+def bump_table(n_calls, reference):
+    import os
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        scene, faces, today = bump_capture(n_calls, tmp / "run")
+        new = bump_replay(scene, faces, today, tmp / "new")
+        ref = bump_replay(scene, faces, today, tmp / "ref", max_iterations=30000, residual=1e-13,
+                          channel_tolerance=1e-7, rre_interval=200) if reference else None
+    u_star = float(np.sqrt(scene.physics.tau / scene.physics.rho_f))
+
+    def dist(a, b):
+        return float(np.abs(a - b).max()) / u_star
+
+    print(f"\nx-z channel of examples/bump_2d.toml, {n_calls} coupling calls from the bed at rest "
+          f"(load average {os.getloadavg()[0]:.1f}):")
+    print("| call | solver | wall s | OpenFOAM CPU s | SIMPLE it. | max\\|u−u_today\\|/u* | max\\|u−u_ref\\|/u* |")
+    print("|---:|---|---:|---:|---:|---:|---:|")
+    for i, (t, n) in enumerate(zip(today, new)):
+        for name, r in (("today (PCG, 1 run of 6000)", t), ("new (GAMG + RRE)", n)):
+            e = "" if ref is None else f"{dist(r['u'], ref[i]['u']):.1e}"
+            print(f"| {i + 1} | {name} | {r['wall']:.2f} | {r['cpu']:.2f} | {r['it']} | "
+                  f"{dist(r['u'], t['u']):.1e} | {e} |")
+    speed = np.median([t["wall"] / n["wall"] for t, n in zip(today[1:], new[1:])]) if n_calls > 1 else float("nan")
+    print(f"bump_call_wall_today_over_new (calls 2..{n_calls}, median): {speed:.2f}")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--calls", type=int, default=5, help="timed OpenFOAM calls per backend")
     ap.add_argument("--coupling-interval", type=int, default=20, help="DEM steps per fluid call")
     ap.add_argument("--nx", type=int, default=20, help="columns of the 2D channel")
     ap.add_argument("--n2d", type=int, default=100, help="vertical cells of the 2D channel")
+    ap.add_argument("--bump", type=int, default=3, help="coupling calls of the bump example (0: skip)")
+    ap.add_argument("--bump-reference", action="store_true", help="also a tightly converged bump replay")
+    ap.add_argument("--bump-only", action="store_true", help="only the bump part")
     args = ap.parse_args()
+    if args.bump_only:
+        bump_table(args.bump, args.bump_reference)
+        return
     from demcouple.coupling.openfoam import OpenFOAMFluid, resample_faces
 
     dt = scene_from_dict({"physics": {"s": S, "Ga": GA, "Theta": THETA}}).dt
@@ -194,6 +293,8 @@ def main():
     print(f"| moving-bed replay: built-in / openfoam-1D | {n} | {t_b:.1e} / {t_o:.2f} | {t_b * per_unit:.2g} / "
           f"{t_o * per_unit:.3g} | {t_o / t_b:.0f} | {runs:.1f} | | {err:.0e} | |")
     print(f"reference convergence (N = {base.size - 1}, 8x vs 16x): {np.abs(ref8 - ref16).max() / U_STAR:.1e} u*")
+    if args.bump > 0:
+        bump_table(args.bump, args.bump_reference)
 
 
 if __name__ == "__main__":

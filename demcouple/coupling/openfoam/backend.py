@@ -16,11 +16,13 @@ import numpy as np
 
 from demcouple.constants import KAPPA, MIXING_LENGTH_RC
 from demcouple.coupling import exchange_format as xf
-from demcouple.coupling.openfoam.case import (FACE_DIRECTION, P_RELAXATION_1D, SOURCE_FREQUENCY, TEMPLATE_DIR,
-                                              U_RELAXATION, U_RELAXATION_2D, OpenFOAMCase, OpenFOAMSolverError,
+from demcouple.coupling.openfoam.case import (FACE_DIRECTION, P_RELAXATION_1D, P_SOLVER_2D, SOURCE_FREQUENCY,
+                                              TEMPLATE_DIR, U_RELAXATION, U_RELAXATION_2D, OpenFOAMCase,
+                                              OpenFOAMSolverError,
                                               _pack_directory, _tail, _unpack_directory, control_volume_faces,
                                               find_openfoam, resample_faces)
-from demcouple.coupling.openfoam.channel import DEFAULT_CLOSURE_FILTER, ChannelSolve
+from demcouple.coupling.openfoam.channel import (CHANNEL_TOLERANCE, DEFAULT_CLOSURE_FILTER, RRE_INTERVAL,
+                                                 ChannelSolve)
 from demcouple.coupling.openfoam.column import ColumnSolve
 from demcouple.fluid.grid import scene_grid
 from demcouple.fluid.mixing_length import (MixingLengthColumn, integrate_mixing_length, stress_from_balance,
@@ -63,7 +65,9 @@ class OpenFOAMFluid(ColumnSolve, ChannelSolve):
                         keep_time_dirs: bool = False, picard_max: int = 30, picard_tolerance: float = 1e-7,
                         kappa: float = KAPPA, R_c: float = MIXING_LENGTH_RC,
                         template: Path | None = None, predictor: str = "newton", nx: int = 1,
-                        lx: float = 1.0, closure_filter: int = DEFAULT_CLOSURE_FILTER) -> "OpenFOAMFluid":
+                        lx: float = 1.0, closure_filter: int = DEFAULT_CLOSURE_FILTER,
+                        rre_interval: int = RRE_INTERVAL, channel_tolerance: float = CHANNEL_TOLERANCE,
+                        p_solver_2d: str = "GAMG") -> "OpenFOAMFluid":
         """Backend for ρf [ρp], ν [sqrt(g~ d³)], τ [ρp g~ d] on ``faces`` (n + 1,) [d]; case in run_dir/CFD.
 
         max_iterations: SIMPLE iterations per OpenFOAM run; residual: Ux residual that ends a run;
@@ -72,24 +76,35 @@ class OpenFOAMFluid(ColumnSolve, ChannelSolve):
         predictor: "newton" (default) starts the Picard loop from the built-in Newton solution of the same
         discrete equations (the viscosity is then already consistent, and one OpenFOAM run per call checks
         it); "picard" starts from the previous profile and lets the OpenFOAM runs do all the converging.
+        x–z channel (nx > 1): rre_interval SIMPLE iterations between the snapshots of the reduced rank
+        extrapolation (0: one run of max_iterations, the solver before issue 12 item 7), channel_tolerance [u*]
+        its stop rule (``channel.ChannelSolve``); p_solver_2d "GAMG" (``P_SOLVER_2D``) or "PCG" (the template's).
         """
         self = cls.__new__(cls)
         self._init(float(rho_f), float(nu), float(tau), np.asarray(faces, dtype=np.float64), Path(run_dir),
                    closure=closure, max_iterations=max_iterations, residual=residual, timeout_s=timeout_s,
                    keep_time_dirs=keep_time_dirs, picard_max=picard_max, picard_tolerance=picard_tolerance,
                    kappa=kappa, R_c=R_c, template=template, predictor=predictor, nx=nx, lx=lx,
-                   closure_filter=closure_filter)
+                   closure_filter=closure_filter, rre_interval=rre_interval, channel_tolerance=channel_tolerance,
+                   p_solver_2d=p_solver_2d)
         return self
 
     # ------------------------------------------------------------------------------------ set-up
     def _init(self, rho_f, nu, tau, faces, run_dir, *, closure, max_iterations, residual, timeout_s,
               keep_time_dirs, picard_max, picard_tolerance, kappa, R_c, template=None, predictor="newton",
-              nx=1, lx=1.0, closure_filter=DEFAULT_CLOSURE_FILTER):
+              nx=1, lx=1.0, closure_filter=DEFAULT_CLOSURE_FILTER, rre_interval=RRE_INTERVAL,
+              channel_tolerance=CHANNEL_TOLERANCE, p_solver_2d="GAMG"):
         if closure not in ("duran", "smagorinsky"):
             raise ValueError(f"closure must be 'duran' or 'smagorinsky', got {closure!r}")
         if predictor not in ("newton", "picard"):
             raise ValueError(f"predictor must be 'newton' or 'picard', got {predictor!r}")
         self.predictor = predictor
+        if p_solver_2d not in ("GAMG", "PCG"):
+            raise ValueError(f"p_solver_2d must be 'GAMG' or 'PCG', got {p_solver_2d!r}")
+        if int(rre_interval) < 0 or not float(channel_tolerance) > 0.0:
+            raise ValueError("rre_interval must be >= 0 and channel_tolerance > 0")
+        self.rre_interval, self.channel_tolerance = int(rre_interval), float(channel_tolerance)
+        self.p_solver_2d = p_solver_2d
         self.nx, self.lx = int(nx), float(lx)
         # 0 = all columns (the x-mean): measured on a flat coupled bed, 25 columns of 4 d: Q* 0.142 against 0.094
         # with per-column closures and 0.166 for the built-in column on the same grid (docs/openfoam.md)
@@ -154,14 +169,17 @@ class OpenFOAMFluid(ColumnSolve, ChannelSolve):
     def _create_case(self, template: Path) -> None:
         n = self.n_cells
         duran = self.closure == "duran"
+        column = self.nx == 1
+        solution = {"relaxationFactors/equations/U": U_RELAXATION[self.closure] if column else U_RELAXATION_2D,
+                    "relaxationFactors/fields/p": P_RELAXATION_1D if column else 1}
+        if self.nx > 1 and self.p_solver_2d == "GAMG":
+            solution.update(P_SOLVER_2D)
         self.case.create(template, lx=self.lx, z_top=float(self.z_faces[-1]), nx=self.nx, nz=n, edits={
             "constant/transportProperties": {"nu": self.nu_of},
             "constant/turbulenceProperties": {"simulationType": "RAS" if duran else "LES"},
             "system/fvSchemes": {"laplacianSchemes/default":
                                  "Gauss upwind faceDir corrected" if duran else "Gauss linear corrected"},
-            "system/fvSolution": {"relaxationFactors/equations/U":
-                                  U_RELAXATION[self.closure] if self.nx == 1 else U_RELAXATION_2D,
-                                  "relaxationFactors/fields/p": P_RELAXATION_1D if self.nx == 1 else 1},
+            "system/fvSolution": solution,
             "system/controlDict": {"writeInterval": self.max_iterations,
                                    "functions/converged/conditions/c1/value": self.residual},
             "system/fvOptions": {"explicitSource/acousticDampingSourceCoeffs/frequency": SOURCE_FREQUENCY}})
@@ -174,21 +192,23 @@ class OpenFOAMFluid(ColumnSolve, ChannelSolve):
             (self.case_dir / "0" / name).unlink(missing_ok=True)
 
     def _simple_run(self, tdir: Path, t_latest: float, fields, picard: int, deadline: float, t_write: float,
-                    check=None):
+                    check=None, end_time: float | None = None, write_interval: int | None = None,
+                    prune: bool = True):
         """One simpleFoam run (both the column and the channel): write → run → read → prune.
 
         Writes ``fields`` [(name, values, boundary), ...] (OpenFOAM cell order) into the latest time directory
         ``tdir`` (time ``t_latest``), with the owner-cell face direction; ``t_write`` is when writing the inputs
-        began (perf_counter, for ``timings``). Runs at most ``max_iterations`` SIMPLE iterations, reads U of the
-        new time directory, calls ``check(U, log)`` (it may raise), and removes the older time directories unless
-        ``keep_time_dirs``. Returns (t_new, new_dir, U (nx n_cells, 3), log).
+        began (perf_counter, for ``timings``). Runs at most ``max_iterations`` SIMPLE iterations (to ``end_time``
+        when given, writing every ``write_interval``), reads U of the new time directory, calls ``check(U, log)``
+        (it may raise), and removes the older time directories unless ``keep_time_dirs`` or not ``prune``.
+        Returns (t_new, new_dir, U (nx n_cells, 3), log).
         """
         if not (tdir / FACE_DIRECTION).exists():  # readFields loads it from the start time
             shutil.copy2(self.case_dir / "0.orig" / FACE_DIRECTION, tdir / FACE_DIRECTION)
         for name, values, boundary in fields:
             xf.write_field(tdir, name, values, boundary)
         self.timings["write"] += time.perf_counter() - t_write
-        self._set_end_time(t_latest + self.max_iterations)
+        self.case.set_end_time(t_latest + self.max_iterations if end_time is None else end_time, write_interval)
         xf.write_step_marker(self.case_dir, self.calls, tdir.name, "inputs", picard=picard)
         log = self._run("simpleFoam", deadline)
         self.runs += 1
@@ -203,7 +223,7 @@ class OpenFOAMFluid(ColumnSolve, ChannelSolve):
         if check is not None:
             check(U, log)
         self.timings["read"] += time.perf_counter() - t0
-        if not self.keep_time_dirs:
+        if prune and not self.keep_time_dirs:
             self.case.prune(t_new)
         self._u_case_stale = False
         return t_new, new_dir, U, log

@@ -32,7 +32,12 @@ U_RELAXATION = {"duran": 0.9999, "smagorinsky": 0.999}
 # SIGFPE after ~200 iterations. Ux is untouched (dp/dx = 0 in a one-cell-wide periodic column). Bound checked below.
 P_RELAXATION_1D = 0
 UZ_BOUND_1D = 1e-6           # [u*] the column's |Uz| above this is an error (measured: <= 1e-29 with P_RELAXATION_1D)
-U_RELAXATION_2D = 0.7        # x-z channel: advection and a real Uz (0.9 diverges with 0.44 d cells in a real bed, 0.9999 over a bump)
+U_RELAXATION_2D = 0.7        # x-z channel: advection and a real Uz (0.9 diverges with 0.44 d cells in a real bed, 0.9999 over a bump;
+                             # over the bump example 0.8 and 0.9 oscillate at residual ~1e-4, issue 12 item 7)
+# x-z channel: p by GAMG to relTol P_REL_TOL_2D in every SIMPLE iteration (the outer iteration converges p; PCG/DIC to
+# 1e-12 took 57-103 iterations per SIMPLE step). Bump example, 3 calls of 6000 iterations: u 2.6e-7 u* from PCG/DIC.
+# The column keeps the template's PCG/DIC (p stays 0 there).
+P_SOLVER_2D = {"solvers/p/solver": "GAMG", "solvers/p/smoother": "GaussSeidel", "solvers/p/relTol": 0.01}
 
 # The one table of the case entries demcouple edits (file, key path, why). Everything else is the template's.
 EDITED_ENTRIES = (
@@ -42,13 +47,16 @@ EDITED_ENTRIES = (
     ("system/blockMeshDict", "nz", "control volumes = velocity nodes (then the points are replaced)"),
     ("system/blockMeshDict", "grading", "1 (the z coordinates are replaced after blockMesh)"),
     ("system/controlDict", "endTime", "latest time + max_iterations, before every run"),
-    ("system/controlDict", "writeInterval", "max_iterations (one write per run)"),
+    ("system/controlDict", "writeInterval", "max_iterations (one write per run); x-z channel: RRE_INTERVAL"),
     ("system/controlDict", "functions/converged/conditions/c1/value", "residual: Ux residual to stop at"),
     ("constant/transportProperties", "nu", "nu (smagorinsky) or the laminar part nu_OF of the frozen closure"),
     ("constant/turbulenceProperties", "simulationType", "RAS (frozen duran closure) or LES (smagorinsky)"),
     ("system/fvSchemes", "laplacianSchemes/default", "owner-cell face viscosity (duran) or linear (LES)"),
     ("system/fvSolution", "relaxationFactors/equations/U", "SIMPLEC U relaxation of the closure"),
     ("system/fvSolution", "relaxationFactors/fields/p", "0 in the column (p stays 0, Uz has no source), 1 in 2D"),
+    ("system/fvSolution", "solvers/p/solver", "P_SOLVER_2D: GAMG in the x-z channel (the column: PCG)"),
+    ("system/fvSolution", "solvers/p/smoother", "P_SOLVER_2D: GAMG's smoother"),
+    ("system/fvSolution", "solvers/p/relTol", "P_SOLVER_2D: relative tolerance per SIMPLE iteration (the column: 0)"),
     ("system/fvOptions", "explicitSource/acousticDampingSourceCoeffs/frequency",
      "SOURCE_FREQUENCY: the coefficient c of the explicit source c (dragURef - U), divided out of dragURef"),
 )
@@ -226,12 +234,14 @@ class OpenFOAMCase:
             raise OpenFOAMSolverError(f"no time directory in {self.case_dir}")
         return times[-1]
 
-    def set_end_time(self, end_time: float) -> None:
-        """endTime of system/controlDict (PyFoam; the parsed file is kept and rewritten, ~5 ms)."""
+    def set_end_time(self, end_time: float, write_interval: int | None = None) -> None:
+        """endTime (and writeInterval) of system/controlDict (PyFoam; the parsed file is kept and rewritten, ~5 ms)."""
         t0 = time.perf_counter()
         if self._control is None:
             self._control = self.parsed("system/controlDict")
         self._control["endTime"] = int(round(end_time))
+        if write_interval is not None:
+            self._control["writeInterval"] = int(write_interval)
         self._control.writeFile()
         self.timings["edit"] += time.perf_counter() - t0
 

@@ -1,6 +1,6 @@
-"""The OpenFOAM x–z channel (nx > 1): ``ChannelSolve.solve_2d``, one simpleFoam run per call on the
-local-equilibrium Durán closure of each column (docs/openfoam.md, "2D"), that run one
-``OpenFOAMFluid._simple_run``.
+"""The OpenFOAM x–z channel (nx > 1): ``ChannelSolve.solve_2d``, simpleFoam runs on the local-equilibrium Durán
+closure of each column (docs/openfoam.md, "2D"), each one ``OpenFOAMFluid._simple_run``: runs of snapshots and
+their reduced rank extrapolation until the stop rule (``_converge_channel``), or one plain run (rre_interval 0).
 
 A mix-in of ``OpenFOAMFluid`` (``backend.py``): it reads the backend's grid, options and case.
 """
@@ -12,12 +12,21 @@ import time
 import numpy as np
 
 from demcouple.coupling import exchange_format as xf
+from demcouple.coupling.openfoam.extrapolation import rre_limit
 from demcouple.fluid.mixing_length import PHI_FLOOR, integrate_mixing_length
 from demcouple.fluid.profile import ChannelProfile
 
 logger = logging.getLogger(__name__)
 
 DEFAULT_CLOSURE_FILTER = 0  # x-z channel: closure filter width in columns (0 or >= nx: the x-mean; 1: per column)
+# Convergence of a call (issue 12 item 7): simpleFoam runs of RRE_SNAPSHOTS - 1 chunks of RRE_INTERVAL SIMPLE
+# iterations, each chunk's end written; the reduced rank extrapolation of those snapshots (extrapolation.py) is
+# written back as U. Stop rule: the extrapolation moved U by less than CHANNEL_TOLERANCE u* (max over cells), or
+# max_iterations were spent. Measured on the bump example (cold call, K = 250): 5 snapshots from 250 leave 1e-3
+# u*, 6 leave 3e-4 u*, where the 6000 plain iterations of before leave ~1e-2 u* (benchmarks/fluid_backends.py).
+RRE_INTERVAL = 250          # [SIMPLE iterations] between snapshots (0: one plain run of max_iterations)
+RRE_SNAPSHOTS = 5           # snapshots per run, its start included (RRE over 4 differences)
+CHANNEL_TOLERANCE = 1e-3    # [u*] the stop rule
 
 
 class ChannelSolve:
@@ -29,7 +38,7 @@ class ChannelSolve:
         Closure (docs/openfoam.md, "2D"): each column's frozen eddy viscosity is that of its local-equilibrium
         Durán column (the built-in Newton solution with the column's own φ, f, B and previous velocity);
         OpenFOAM then solves the 2D momentum and continuity equations (advection, pressure, x-diffusion) with
-        these viscosities and the per-cell drag fields in one run per call, started (predictor "newton") from
+        these viscosities and the per-cell drag fields (``_converge_channel``), started (predictor "newton") from
         the new equilibrium columns plus the last call's 2D departure from its own, u_eq + (u_prev − u_eq,prev).
         A uniform bed reproduces the 1D result (8e-14 u*, 1 SIMPLE iteration). f must follow each column's own
         u_prev (as grains' drag does): an f that does not feeds x round-off back through B u_prev (docs/openfoam.md).
@@ -93,8 +102,12 @@ class ChannelSolve:
                   (xf.FIELD_PHI, _of_order(np.array([self._node_phi(p) for p in phi])), side),
                   (xf.FIELD_FROZEN_VISCOSITY, _of_order(k_cells),
                    {"bottom": f"{{ type fixedValue; value {wall_list}; }}", "top": "{ type zeroGradient; }"})]
-        t_new, new_dir, U, log = self._simple_run(tdir, t_latest, fields, 1, deadline, t0)
-        iterations = int(round(t_new - t_latest))
+        if self.rre_interval > 0:
+            t_new, new_dir, U, iterations, rre_step = self._converge_channel(tdir, t_latest, fields, deadline, t0)
+        else:
+            t_new, new_dir, U, log = self._simple_run(tdir, t_latest, fields, 1, deadline, t0)
+            iterations, rre_step = int(round(t_new - t_latest)), float("nan")
+        self.last_rre_step = rre_step
         if iterations >= self.max_iterations:
             logger.warning("OpenFOAM channel: %d SIMPLE iterations without reaching the residual %.1e",
                            iterations, self.residual)
@@ -114,6 +127,52 @@ class ChannelSolve:
         return ChannelProfile(x=(np.arange(nx) + 0.5) * self.lx / nx, z=self.z_faces.copy(), u=u, w=w,
                               u_equilibrium=u_eq, l_m=l_m, phi=phi.copy(), iterations=iterations,
                               change=change)
+
+    def _converge_channel(self, tdir, t_latest, fields, deadline, t_write):
+        """simpleFoam runs with snapshots every ``rre_interval`` iterations, each followed by their reduced rank
+        extrapolation, until it moves U by less than ``channel_tolerance`` u* or ``max_iterations`` are spent.
+
+        A run starts at t_latest and ends on a multiple of K = rre_interval, RRE_SNAPSHOTS − 1 chunks later (its
+        first chunk is shorter when t_latest is not a multiple); the snapshots are the equally spaced ones, the
+        run's start included when it lies on the grid. A run that ends on the residual before (runTimeControl)
+        is converged and not extrapolated; with fewer than 2 K iterations left the last run is a plain one. The
+        extrapolated U (x and z; p and the face flux are the last snapshot's) is written into the new latest
+        time directory, so the next run and the next call start from it. Returns (t_new, new_dir,
+        U (nx n_cells, 3), iterations, the last extrapolation's max|ΔU| [u*]).
+        """
+        K, n = self.rre_interval, self.n_cells * self.nx
+        boundary = {"bottom": "{ type noSlip; }", "top": "{ type zeroGradient; }"}
+        t_start = t_latest
+        step = float("nan")
+        while True:
+            remaining = self.max_iterations - int(round(t_latest - t_start))
+            chunks = min(RRE_SNAPSHOTS - 1, remaining // K)
+            # fewer than 2 chunks left: a plain run of what remains (no extrapolation)
+            end = (int(t_latest) // K + chunks) * K if chunks >= 2 else t_latest + remaining
+            start_U = xf.read_internal_field(tdir / xf.FIELD_VELOCITY, n)
+            t_new, new_dir, U, _ = self._simple_run(tdir, t_latest, fields, 1, deadline, t_write, end_time=end,
+                                                   write_interval=K if chunks >= 2 else remaining, prune=False)
+            converged = t_new < end            # ended on the residual (runTimeControl)
+            if chunks >= 2 and not converged:
+                snaps = [xf.read_internal_field(path / xf.FIELD_VELOCITY, n)
+                         for t, path in xf.time_directories(self.case_dir)
+                         if t_latest < t < t_new and int(round(t_new - t)) % K == 0]
+                if int(round(t_new - t_latest)) % K == 0:
+                    snaps.insert(0, start_U)
+                snaps.append(U)
+                limit = np.array(U)
+                limit[:, [0, 2]] = rre_limit([s[:, [0, 2]] for s in snaps])
+                step = float(np.abs(limit - U).max()) / self.u_star
+                U = limit
+                xf.write_field(new_dir, xf.FIELD_VELOCITY, U, boundary)
+            elif converged:
+                step = 0.0
+            if not self.keep_time_dirs:
+                self.case.prune(t_new)
+            iterations = int(round(t_new - t_start))
+            if converged or step < self.channel_tolerance or iterations >= self.max_iterations:
+                return t_new, new_dir, U, iterations, step
+            tdir, t_latest, t_write = new_dir, t_new, time.perf_counter()
 
 
 def _x_filter(a, width):
