@@ -12,6 +12,11 @@ wall projected to 200 time units on one core, and the coupled step against the b
                      separate = the five kernels called one by one (before issue 12 item 2), one-call =
                      coupling/coupled_step.py (the default, the same bits), prefix = one-call with the O(1)-per-grain
                      deposit (Simulation.prefix_deposit, opt-in, the same to ~1e-12)
+      --kick W       upward velocity [sqrt(g~ d)] given to the top-layer grains before the spin-up, so that
+                     saltation starts without waiting for the wind to entrain (aeolian at Theta 0.05: from rest
+                     only a grain or two leave the bed in 20 time units)
+      --triggers     neighbour-list rebuild tests alternated block by block in the same run (the trajectory is
+                     the same bits with either): half-skin (default) and two-largest (NeighborList.two_largest_trigger)
 
 Phases (CPU time of this process, so that other users of a shared machine inflate nothing; wall printed too):
 DEM = the velocity-Verlet step with contacts (DEMSystem.step_positions + step_velocities); coupling = u at the
@@ -38,6 +43,7 @@ from demcouple import api
 ROOT = Path(__file__).resolve().parents[1]
 THETA = {"fluvial": 0.2, "aeolian": 0.05}
 PROJECTED_DURATION = 200.0
+PAPER_LENGTH = 1181  # [d] the paper's slab
 BLOCKS = 5  # interleaved blocks of coupled and bare DEM steps
 AIR_HEIGHT = 5.0  # [d] above the provisional bed surface: a grain "in the air" (saltating, far from the bed)
 
@@ -64,7 +70,7 @@ MODES = ("separate", "one-call", "prefix")
 # neighbour-list rebuild tests (NeighborList.needs_rebuild): half-skin = any grain moved > skin/2 (the default),
 # two-largest = d_1 + d_2 > skin (opt-in NeighborList.two_largest_trigger, issue 12 item 4)
 TRIGGERS = ("half-skin", "two-largest")
-KICK_LAYER = 1.5  # [d] --kick launches the mobile grains within this depth below the bed surface
+KICK_LAYER = 1.0  # [d] --kick launches the mobile grains within this depth below the highest one
 
 
 def measure(example: str, length: float, spin_up: float, duration: float, bed_cache: str,
@@ -83,7 +89,8 @@ def measure(example: str, length: float, spin_up: float, duration: float, bed_ca
         sim.prefix_deposit = mode == "prefix"
         if kick > 0.0:  # the grains of the top layer launched upward: saltation starts without waiting for it
             s = sim.state
-            top = (s.fixed == 0) & (s.position[:, 2] > sim.bed_surface() - KICK_LAYER)
+            mobile = s.fixed == 0
+            top = mobile & (s.position[:, 2] > s.position[mobile, 2].max() - KICK_LAYER)
             s.velocity[top, 2] += kick
             sim.dem.velocity_predicted[top, 2] += kick
         sim.run(spin_up)
@@ -158,6 +165,15 @@ def measure(example: str, length: float, spin_up: float, duration: float, bed_ca
             "per_trigger": per_trigger}
 
 
+def paper_size_minutes(r: dict) -> float:
+    """CPU minutes per PROJECTED_DURATION at PAPER_LENGTH: measured, or the per-grain phases scaled by length
+    (the grain count grows with L at the same bed depth; the fluid column and the Python loop do not)."""
+    ph, T = r["phases"], r["T"]
+    scale = PAPER_LENGTH / r["length"]
+    per_grain = ph["DEM"] + ph["coupling"] + ph["sums"]
+    return (per_grain * scale + ph["fluid"] + ph["other"]) / T * PROJECTED_DURATION / 60
+
+
 def build_cost_vs_height(sim, repeats: int = 20) -> tuple[float, float]:
     """CPU seconds of one neighbour build of the current state, and of the same state with every grain more
     than AIR_HEIGHT above the bed lifted 10x higher above it (the cost must not grow with the layer's height)."""
@@ -197,14 +213,16 @@ def main(argv=None) -> int:
     print(f"one core, serial kernels; measured {a.measure:g} time units after {a.spin_up:g}; CPU seconds per time "
           "unit by phase; projected = CPU per time unit x 200")
     print(f"{'mode':9} {'example':8} {'L':>6} {'N':>6} {'k_n':>9} {'dt':>9} {'cells':>5} {'DEM':>7} {'coupl':>7} {'sums':>7} "
-          f"{'fluid':>7} {'other':>7} {'total':>7} {'wall':>7} {'proj min':>8}")
+          f"{'fluid':>7} {'other':>7} {'total':>7} {'wall':>7} {'proj min':>8} {'at ' + str(PAPER_LENGTH) + ' d':>9}")
     for r in rows:
         T = r["T"]
         ph = r["phases"]
         print(f"{r['mode']:9} {r['example']:8} {r['length']:6.0f} {r['n']:6d} {r['k_n']:9.4g} {r['dt']:9.3g} {r['n_cells']:5d} "
               f"{ph['DEM'] / T:7.3f} {ph['coupling'] / T:7.3f} {ph['sums'] / T:7.3f} {ph['fluid'] / T:7.3f} "
               f"{ph['other'] / T:7.3f} {r['cpu'] / T:7.3f} {r['wall'] / T:7.3f} "
-              f"{r['cpu'] / T * PROJECTED_DURATION / 60:8.1f}")
+              f"{r['cpu'] / T * PROJECTED_DURATION / 60:8.1f} {paper_size_minutes(r):9.1f}")
+    print(f"(at {PAPER_LENGTH} d: measured when L = {PAPER_LENGTH}, else projected per grain: DEM, coupl and sums "
+          f"x {PAPER_LENGTH}/L, fluid and other as measured, minutes per {PROJECTED_DURATION:g} time units)")
     print("(coupl = interpolation + drag + deposit; fluid = averaging at coupling boundaries + fluid solves; "
           "other = outputs, checks and the Python loop; bed settling: " + ", ".join(
               f"{r['example']} {r['settle']:.0f} s" + (" (reused)" if r["bed_reused"] else "") for r in rows) + ")")
