@@ -8,7 +8,13 @@
     SI -> internal units d = 1 mm, rho = 2650, g = 9.81) as a 3D periodic scene with the same contact constants and dt, and LIGGGHTS itself on it when
     `liggghts` is on PATH (ratio printed).
 
+(f) threads (issue 12 item 3): WALL time per step with 1 and 2 threads, interleaved in blocks on the same bed in the
+    same run (best block of each), quasi-2D beds of 10^3 to 10^5 grains tiled from the settled 10^3 bed, the
+    speed-up, the crossover N where 2 threads first win (constants.THREADS_AUTO_MIN_GRAINS) and the per-phase
+    wall split at 3x10^4 grains (what does not scale); `--threads-scaling` runs only this part.
+
 Usage: python benchmarks/dem_throughput.py [--quick] [--cache DIR] [--threads N] [--no-liggghts] [--liggghts-dir DIR]
+                                           [--threads-scaling] [--skip-threads-scaling]
 Settled beds are cached (npz) in --cache (default demcouple_bench_cache in the system's temporary folder).
 Numba compile time is measured on a tiny system first and reported separately; every timed loop starts after a warm-up.
 Kernels are serial unless --threads N > 1 (demcouple._jit.use_threads: the parallel compilation of each kernel).
@@ -44,6 +50,8 @@ def parse():
                    help="folder of bench_q2d.data.gz and run.sh (default ../shared/bench/liggghts_q2d from the repo root)")
     p.add_argument("--skip-scaling", action="store_true")
     p.add_argument("--skip-compile", action="store_true", help="skip part (e), the cold/warm compile of a run")
+    p.add_argument("--threads-scaling", action="store_true", help="run only part (f), 1 vs 2 threads")
+    p.add_argument("--skip-threads-scaling", action="store_true", help="skip part (f)")
     return p.parse_args()
 
 
@@ -52,7 +60,7 @@ ARGS = parse() if __name__ == "__main__" else None
 import numba  # noqa: E402
 
 from demcouple import _jit  # noqa: E402
-from demcouple._jit import jit  # noqa: E402
+from demcouple._jit import jit_parallel, prange  # noqa: E402
 from demcouple.dem import contact_kernels, integrators, walls  # noqa: E402
 from demcouple.dem.system import ContactParameters, DEMSystem  # noqa: E402
 from demcouple.dem.timestep import auto_timestep  # noqa: E402
@@ -63,10 +71,11 @@ E, MU, POLY = 0.9, 0.5, 0.2
 SKIN = 0.1
 
 
-@jit
+@jit_parallel
 def shear_drag(position, velocity, mass, fixed, tau, rate, z0, force):
-    """force_i += (m_i / tau) (U(z_i) e_x - v_i), U = rate (z - z0) above z0 (mobile grains only)."""
-    for i in range(position.shape[0]):
+    """force_i += (m_i / tau) (U(z_i) e_x - v_i), U = rate (z - z0) above z0 (mobile grains only); each
+    iteration writes its own grain (parallel like the run's drag, coupling.fluid_forces.apply_drag)."""
+    for i in prange(position.shape[0]):
         if fixed[i] != 0:
             continue
         c = mass[i] / tau
@@ -186,14 +195,15 @@ class Agitated:
                 "rebuild_every": n_steps / max(self.system.neighbors.n_builds - b0, 1)}
 
 
-def profile(ag: Agitated, n_steps):
-    """Per-kernel wall time of the same step, calling the kernels one by one (as DEMSystem does)."""
+def profile(ag: Agitated, n_steps, clock=time.process_time, quiet=False):
+    """Per-kernel time of the same step, calling the kernels one by one (as DEMSystem does): CPU time of this
+    process by default (other users of a shared machine do not inflate it), or ``clock``. Returns
+    {phase: seconds per step}."""
     sy = ag.system
     s, c, nl = sy.state, sy.contacts, sy.neighbors
     box = s.box
     t = dict.fromkeys(["kick_drift", "rebuild check", "neighbour build", "pair forces", "gather", "wall",
                        "shear drag", "kick"], 0.0)
-    clock = time.process_time  # CPU time of this process: other users of a shared machine do not inflate it
     for _ in range(n_steps):
         t0 = clock()
         integrators.kick_drift(s.position, s.velocity, s.omega, s.force, s.torque, s.mass, s.inv_mass,
@@ -224,10 +234,12 @@ def profile(ag: Agitated, n_steps):
         for k, a, b in zip(t, (t0, t1, t2, t3, t4, t5, t6, t7), (t1, t2, t3, t4, t5, t6, t7, t8)):
             t[k] += b - a
     total = sum(t.values())
-    print(f"  per-kernel CPU profile, quasi-2D bed, {n_steps} steps, {nl.n_pairs / s.n:.2f} listed pairs/grain:")
-    for k, v in t.items():
-        print(f"    {k:16s} {1e6 * v / n_steps:9.1f} us/step  {100 * v / total:5.1f} %")
-    print(f"    {'total':16s} {1e6 * total / n_steps:9.1f} us/step")
+    if not quiet:
+        print(f"  per-kernel CPU profile, quasi-2D bed, {n_steps} steps, {nl.n_pairs / s.n:.2f} listed pairs/grain:")
+        for k, v in t.items():
+            print(f"    {k:16s} {1e6 * v / n_steps:9.1f} us/step  {100 * v / total:5.1f} %")
+        print(f"    {'total':16s} {1e6 * total / n_steps:9.1f} us/step")
+    return {k: v / n_steps for k, v in t.items()}
 
 
 # ------------------------------------------------------------------ LIGGGHTS scene
@@ -367,6 +379,138 @@ def compile_times():
         print(f"compile_seconds_cold: {cpu['cold']:.1f}  compile_seconds_warm: {cpu['warm']:.1f}  (CPU s, whole run)")
 
 
+# ------------------------------------------------------------------ threads (f)
+SCALING_TILES = (1, 3, 10, 30, 100)  # copies of the settled 10^3 bed: 10^3 ... 10^5 grains
+
+
+def _wall_per_step(ag: Agitated, threads: int, steps: int) -> float:
+    _jit.use_threads(threads)
+    t0 = time.perf_counter()
+    ag.step(steps)
+    return (time.perf_counter() - t0) / steps
+
+
+def _build_phases(ag: Agitated, rounds: int) -> dict:
+    """Wall seconds per neighbour build, by phase (the serial parts and the parallel kernels of
+    NeighborList.build), the list rebuilt from the current positions ``rounds`` times."""
+    from demcouple.dem import neighbors as nb
+
+    nl, st = ag.system.neighbors, ag.system.state
+    t = dict.fromkeys(["cell keys + argsort", "cell ranges", "sorted copies", "count + fill (parallel)",
+                       "transfer (parallel)", "transpose", "per-pair arrays"], 0.0)
+    clock = time.perf_counter
+    for _ in range(rounds):
+        c0 = clock()
+        nb.compute_cell_keys(st.position, nl.cell_size, nl.nx, nl.ny, nl.length, nl.width, nl.keys)
+        order = np.argsort(nl.keys, kind="stable")
+        sorted_keys = nl.keys[order]
+        c1 = clock()
+        cell_of_sorted, ranges, n_ranges = nb.cell_neighbor_ranges(sorted_keys, nl.nx, nl.ny)
+        c2 = clock()
+        sp, sr, sf = st.position[order], st.radius[order], st.fixed[order]
+        c3 = clock()
+        row_count = np.zeros(st.n, dtype=np.int64)
+        nb.count_pairs(order, sp, sr, sf, cell_of_sorted, ranges, n_ranges, nl.length, nl.width, nl.skin, row_count)
+        row_start = np.zeros(st.n + 1, dtype=np.int64)
+        np.cumsum(row_count, out=row_start[1:])
+        pair_j = np.zeros(int(row_start[-1]), dtype=np.int64)
+        nb.fill_pairs(order, sp, sr, sf, cell_of_sorted, ranges, n_ranges, nl.length, nl.width, nl.skin, row_start,
+                      pair_j)
+        c4 = clock()
+        spring = np.zeros((pair_j.shape[0], 3))
+        nb.transfer_history(nl.row_start, nl.pair_j, nl.spring, row_start, pair_j, spring)
+        c5 = clock()
+        col_start = np.zeros(st.n + 1, dtype=np.int64)
+        col_pair = np.zeros(pair_j.shape[0], dtype=np.int64)
+        nb.build_transpose(st.n, row_start, pair_j, col_start, col_pair)
+        c6 = clock()
+        for _k in range(3):
+            np.zeros((pair_j.shape[0], 3))
+        c7 = clock()
+        for k, a, b in zip(t, (c0, c1, c2, c3, c4, c5, c6), (c1, c2, c3, c4, c5, c6, c7)):
+            t[k] += b - a
+    return {k: v / rounds for k, v in t.items()}
+
+
+def threads_scaling(cache: Path, quick: bool) -> float | None:
+    """Part (f): 1 vs 2 threads, WALL time per step, blocks interleaved on the same bed; returns the speed-up
+    at 3x10^4 grains (None when not measured)."""
+    import numba
+
+    pool = numba.config.NUMBA_NUM_THREADS
+    print(f"\n(f) threads: wall time per step, 1 and 2 threads interleaved in blocks on the same bed (best block); "
+          f"numba pool {pool}, threading layer after first use below")
+    if pool < 2:
+        print("  numba's pool has 1 thread (NUMBA_NUM_THREADS / CPU affinity): nothing to compare")
+        return None
+    load0 = os.getloadavg()
+    print(f"  load average at start: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} (1, 5, 15 min) on "
+          f"{os.cpu_count()} cores")
+    small = settled_bed(1000, 118.1, 0.0, cache)
+    tiles = (1, 3, 10) if quick else SCALING_TILES
+    repeats = 3 if quick else 5
+    print(f"  {'N':>7s} {'N_mob':>7s} {'steps':>6s} {'1 thr ms/step':>14s} {'2 thr ms/step':>14s} {'speed-up':>9s} "
+          f"{'2-thr p-st/s':>13s} {'1 thr best':>10s} {'2 thr best':>10s} {'x single':>9s}", flush=True)
+    print(f"  {'':7s} {'':7s} {'':6s} {'(best block)':>14s} {'(best block)':>14s} {'':9s} {'':13s} "
+          f"{'1 step, ms':>10s} {'1 step, ms':>10s}")
+    rows = []
+    ag_30k = None
+    for times in tiles:
+        bed = tile(*small, times) if times > 1 else small
+        ag = Agitated(*bed)
+        n, n_mob = ag.system.state.n, ag.system.state.n_mobile
+        steps = int(np.clip(1.5e6 / n, 6, 1500)) if not quick else int(np.clip(3e5 / n, 4, 300))
+        for threads in (1, 2):  # warm-up: compile (or load) both builds, settle the agitation a little
+            _wall_per_step(ag, threads, max(2, steps // 3))
+        best = {1: math.inf, 2: math.inf}
+        for _ in range(repeats):
+            for threads in (1, 2):
+                best[threads] = min(best[threads], _wall_per_step(ag, threads, steps))
+        # the best single step of many (interleaved): the moments both cores were free, i.e. an idle-machine
+        # estimate of the step without a neighbour build
+        single = {1: math.inf, 2: math.inf}
+        for _ in range(int(np.clip(3e6 / n, 10, 300)) if not quick else 10):
+            for threads in (1, 2):
+                single[threads] = min(single[threads], _wall_per_step(ag, threads, 1))
+        speedup = best[1] / best[2]
+        rows.append((n, speedup, single[1] / single[2]))
+        print(f"  {n:7d} {n_mob:7d} {steps:6d} {1e3 * best[1]:14.3f} {1e3 * best[2]:14.3f} {speedup:9.2f} "
+              f"{n_mob / best[2]:13.3e} {1e3 * single[1]:10.3f} {1e3 * single[2]:10.3f} "
+              f"{single[1] / single[2]:9.2f}", flush=True)
+        if times == 30:
+            ag_30k = ag
+    print(f"  threading layer: {numba.threading_layer()}")
+    crossover = next((n for n, x, _ in rows if x > 1.0), None)
+    idle = next((n for n, _, x in rows if x > 1.0), None)
+    print(f"  crossover (first N where 2 threads win, best block): "
+          f"{crossover if crossover is not None else 'none in range'}; best single step: "
+          f"{idle if idle is not None else 'none in range'}; numerics.threads = auto switches at "
+          f"constants.THREADS_AUTO_MIN_GRAINS")
+    if ag_30k is not None:
+        print("  where the wall goes at 3x10^4 grains, per step (us), 1 and 2 threads:")
+        n_prof = 10 if quick else 40
+        split = {}
+        for threads in (1, 2):
+            _jit.use_threads(threads)
+            split[threads] = profile(ag_30k, n_prof, clock=time.perf_counter, quiet=True)
+        for k in split[1]:
+            print(f"    {k:16s} {1e6 * split[1][k]:9.1f} {1e6 * split[2][k]:9.1f}  x{split[1][k] / max(split[2][k], 1e-12):5.2f}")
+        tot = {t: sum(v.values()) for t, v in split.items()}
+        print(f"    {'total':16s} {1e6 * tot[1]:9.1f} {1e6 * tot[2]:9.1f}  x{tot[1] / tot[2]:5.2f}")
+        print("  one neighbour build at 3x10^4 grains by phase, wall us, 1 and 2 threads:")
+        build = {}
+        for threads in (1, 2):
+            _jit.use_threads(threads)
+            build[threads] = _build_phases(ag_30k, 3 if quick else 10)
+        for k in build[1]:
+            print(f"    {k:24s} {1e6 * build[1][k]:9.1f} {1e6 * build[2][k]:9.1f}")
+        print(f"    {'total':24s} {1e6 * sum(build[1].values()):9.1f} {1e6 * sum(build[2].values()):9.1f}")
+    _jit.use_threads(1)
+    load1 = os.getloadavg()
+    print(f"  load average at end: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
+    return next((x for n, x, _ in rows if n >= 30_000), None)
+
+
 # ------------------------------------------------------------------ main
 def row(name, r):
     print(f"{name:34s} {r['N']:8d} {r['steps']:6d} {r['steps_per_s']:9.1f} {r['pps']:11.3e} {r['pps_core']:11.3e} "
@@ -382,6 +526,10 @@ def main():
     args = ARGS
     cache = Path(args.cache)
     quick = args.quick
+    if args.threads_scaling:
+        x = threads_scaling(cache, quick)
+        print(f"threads_speedup_30000: {x:.3g}" if x is not None else "threads_speedup_30000: n/a")
+        return
     _jit.use_threads(args.threads)
     print(f"numba {numba.__version__}, kernels {'parallel' if threads_used() > 1 else 'serial'}, "
           f"threads used {threads_used()} (per core = rate / threads), machine cores {os.cpu_count()}")
@@ -453,6 +601,9 @@ def main():
     if not args.skip_compile:
         print("\n(e) Numba compile: a 2-time-unit fluvial run (20 d), empty then filled cache")
         compile_times()
+    x = None if args.skip_threads_scaling else threads_scaling(cache, quick)
+    _jit.use_threads(args.threads)
+    print(f"threads_speedup_30000: {x:.3g}" if x is not None else "threads_speedup_30000: n/a")
     print(f"liggghts_same_bed_ratio: {r_l['pps_core'] / lig:.3g}" if lig is not None else
           "liggghts_same_bed_ratio: n/a (LIGGGHTS not run)")
     print(f"particle_steps_per_s_per_core: {r_q2d['pps_core']:.4g}")

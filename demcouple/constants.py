@@ -51,5 +51,12 @@ AUTO_HEIGHT_MARGIN = 2.0  # [-]
 AUTO_HEIGHT_MIN_HEADROOM = 50.0  # [d]
 
 # --- Threads: numerics.threads = "auto" (issue 12 item 3; scene/numerics.py resolved_threads) ---
-# Below this many grains the kernels run serially, at or above it on every core. MEASUREMENT PENDING.
-THREADS_AUTO_MIN_GRAINS = 20_000  # [grains]
+# Below this many grains (glued ones included) the kernels run serially; at or above it on every core, unless
+# the load average is at least the core count. Measured (benchmarks/dem_throughput.py --threads-scaling, 2-core
+# machine shared with a CI run, load average 5-7, 2026-12-23): 2 threads never won a block of steps from 1.1e3
+# to 1.1e5 grains (0.07-0.36x: each parallel launch waited ~15 ms for a time slice on the busy core, hence the
+# load rule); in the best single steps of many (moments both cores were free) they won from the smallest bed
+# on (1.28x at 1.1e3, 1.61x at 3.4e3 grains) while the larger beds' steps were longer than any free moment.
+# Kept at the paper bed's size: below it a serial step is < 2 ms, so the launches (6 per step, 3 more per
+# neighbour build) weigh most.
+THREADS_AUTO_MIN_GRAINS = 10_000  # [grains]

@@ -92,28 +92,43 @@ class Numerics(_Section):
                                            self.dt_fraction)
         return float(self.dt)
 
-    def resolved_threads(self, n_grains: int, cores: int | None = None) -> tuple[int, str]:
+    def resolved_threads(self, n_grains: int, cores: int | None = None,
+                         load: float | None = None) -> tuple[int, str]:
         """The thread count of the kernels of a run of ``n_grains`` grains (glued ones included: the kernels
-        loop over all) on ``cores`` usable cores (default ``available_cores()``), and why.
+        loop over all) on ``cores`` usable cores (default ``available_cores()``) at the 1-minute ``load``
+        average (default ``os.getloadavg()``), and why.
 
-        "auto": 1 below ``constants.THREADS_AUTO_MIN_GRAINS`` (a parallel launch costs more than it saves),
-        else every core; 0: every core; n: n, at most the cores.
+        "auto": 1 below ``constants.THREADS_AUTO_MIN_GRAINS``; 1 when the load average is at least the cores
+        (they are busy: every parallel launch then waits for a time slice, measured 3-14x slower); else every
+        core. 0: every core; n: n, at most the cores.
         """
         cores = available_cores() if cores is None else max(1, int(cores))
         t = self.threads
         if t == "auto":
             crossover = C.THREADS_AUTO_MIN_GRAINS
-            if n_grains < crossover or cores == 1:
-                why = (f"{n_grains} grains < {crossover}, the measured crossover" if n_grains < crossover
-                       else "1 core available")
-                return 1, f"numerics.threads = auto: serial kernels ({why})"
-            return cores, (f"numerics.threads = auto: {n_grains} grains >= {crossover}, the measured crossover: "
-                           f"all {cores} cores")
+            if n_grains < crossover:
+                return 1, f"numerics.threads = auto: serial kernels ({n_grains} grains < {crossover})"
+            if cores == 1:
+                return 1, "numerics.threads = auto: serial kernels (1 core available)"
+            load = _load_average() if load is None else float(load)
+            if load >= cores:
+                return 1, (f"numerics.threads = auto: serial kernels ({n_grains} grains >= {crossover}, but the "
+                           f"load average {load:.1f} >= {cores} cores: the cores are busy)")
+            return cores, (f"numerics.threads = auto: all {cores} cores ({n_grains} grains >= {crossover}, "
+                           f"load average {load:.1f})")
         if t == 0:
             return cores, f"numerics.threads = 0: all {cores} cores"
         if t > cores:
             return cores, f"numerics.threads = {t}, but only {cores} cores available"
         return t, f"numerics.threads = {t}" + (": serial kernels" if t == 1 else "")
+
+
+def _load_average() -> float:
+    """The 1-minute load average (runnable processes), 0 where the system does not report it."""
+    try:
+        return os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return 0.0
 
 
 def available_cores() -> int:
