@@ -113,6 +113,11 @@ def block_average(x, *, min_blocks: int = 8, alpha: float = 0.01) -> BlockAverag
     if not np.all(np.isfinite(x)):
         raise ValueError("block_average: the series contains NaN or inf")
     mean = float(x.mean())
+    if np.all(x == x[0]):
+        # no fluctuation to estimate an error from (e.g. a load that no grain changed over the window): the
+        # blocking of a constant whose mean is not exactly representable would see rounding at level 0 and zero
+        # above it, a zero "plateau" and a zero correlation time
+        return BlockAverage(float(x[0]), 0.0, 1, n, 1.0, False)
 
     se2, n_blk, size, term, rho1 = [], [], [], [], []
     y = x

@@ -60,6 +60,11 @@ def test_ar1_standard_error_is_larger_than_naive():
 
 def test_short_and_constant_series():
     assert block_average(np.full(100, 2.0)).std_error == 0.0
+    # a constant whose mean rounds (the M* of a run where no grain crossed z_r: a sweep point's summary divided
+    # by its zero correlation time): no error, one sample per block, flagged as not converged
+    flat = block_average(np.full(49, 0.199900061730182))
+    assert flat.std_error == 0.0 and flat.correlation_time == 1.0 and not flat.converged
+    assert flat.mean == 0.199900061730182
     short = block_average([1.0, 2.0, 3.0])
     assert not short.converged and short.n_blocks == 3
     with pytest.raises(ValueError):
