@@ -1,6 +1,7 @@
 """OpenFOAM x-z channel (solve_2d): a uniform bed reproduces the 1D column; a bed bump accelerates the flow."""
 
 import numpy as np
+import pytest
 
 from openfoam_support import GA, NU, OPENFOAM_MARKS, RHO_F, S, TAU, THETA, U_STAR  # noqa: F401
 
@@ -74,7 +75,8 @@ def _resume_inputs(faces, nx):
     return phi, B
 
 
-def test_channel_resume_from_its_state_is_bit_identical(tmp_path):
+@pytest.mark.parametrize("rre_interval", [250, 50])   # 250: one plain run of 150; 50: 3 snapshots + RRE
+def test_channel_resume_from_its_state_is_bit_identical(tmp_path, rre_interval):
     """Three calls in one backend against: one call, ``state_dict`` (the checkpoint), a second call with other
     inputs (the run went on past the checkpoint and was killed, so the case's latest time directory is newer),
     then a new backend on the same case, ``load_state_dict`` and calls 2 and 3. The calls stop at 150 SIMPLE
@@ -82,7 +84,8 @@ def test_channel_resume_from_its_state_is_bit_identical(tmp_path):
     the laminar ν_OF (lowered in this stiff bed), and the last call's local-equilibrium columns (the start
     u_eq + (u_prev − u_eq,prev)). Per-column closure (closure_filter 1): the x-mean closure over this resolved
     bump diverges from the first call (u ~ 600 u*). Before the fix the first call after the resume differed
-    (the state held u only)."""
+    (the state held u only). With rre_interval 50 each call is one run of 3 snapshots and their extrapolation
+    (written back as U: the checkpointed time directory holds it)."""
     from demcouple.coupling.openfoam import OpenFOAMFluid
     from demcouple.fluid.grid import make_grid
 
@@ -92,7 +95,7 @@ def test_channel_resume_from_its_state_is_bit_identical(tmp_path):
 
     def backend(run_dir):
         return OpenFOAMFluid.from_parameters(RHO_F, NU, TAU, faces, run_dir, nx=nx, lx=L, max_iterations=150,
-                                             residual=1e-14, closure_filter=1)
+                                             residual=1e-14, closure_filter=1, rre_interval=rre_interval)
 
     def call(of, scale=1.0):
         u = of.last_u if of.last_u is not None else np.zeros((nx, faces.size))
@@ -109,5 +112,6 @@ def test_channel_resume_from_its_state_is_bit_identical(tmp_path):
     for i in (1, 2):
         prof = call(again)
         assert prof.iterations == 150
+        assert np.isfinite(again.last_rre_step) == (rre_interval == 50)   # extrapolated, or one plain run
         assert np.abs(prof.w).max() > 1e-6 * U_STAR                  # a real 2D flow
         np.testing.assert_array_equal(prof.u, ref_u[i], err_msg=f"call {i + 1} after the resume")
