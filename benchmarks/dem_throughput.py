@@ -494,7 +494,8 @@ def threads_scaling(cache: Path, quick: bool) -> float | None:
             _jit.use_threads(threads)
             split[threads] = profile(ag_30k, n_prof, clock=time.perf_counter, quiet=True)
         for k in split[1]:
-            print(f"    {k:16s} {1e6 * split[1][k]:9.1f} {1e6 * split[2][k]:9.1f}  x{split[1][k] / max(split[2][k], 1e-12):5.2f}")
+            ratio = split[1][k] / max(split[2][k], 1e-12)
+            print(f"    {k:16s} {1e6 * split[1][k]:9.1f} {1e6 * split[2][k]:9.1f}  x{ratio:5.2f}")
         tot = {t: sum(v.values()) for t, v in split.items()}
         print(f"    {'total':16s} {1e6 * tot[1]:9.1f} {1e6 * tot[2]:9.1f}  x{tot[1] / tot[2]:5.2f}")
         print("  one neighbour build at 3x10^4 grains by phase, wall us, 1 and 2 threads:")

@@ -10,11 +10,13 @@ integer ``+=`` reduction), so their serial and parallel compilations give the sa
 cached on disk under its own name), and ``kernel(...)`` calls the one this thread's :func:`use_threads` chose
 (serial until a run asks for more; ``api`` sets it per run from ``numerics.threads``). Jitted code cannot call a
 ``ParallelKernel``: it calls ``kernel.serial`` (no kernel does today; all are called from Python owners).
-Measured on the shared 2-core machine: a parallel launch costs ~0.6 ms when the other core is busy, more than a
-serial step of a 1000-grain bed, so threads pay off only for large beds (``constants.THREADS_AUTO_MIN_GRAINS``;
-benchmarks/dem_throughput.py --threads-scaling).
+Measured on the shared 2-core machine (benchmarks/dem_throughput.py --threads-scaling): 2 threads first win at
+3.4e3-1.1e4 grains when the load leaves a core free, and lose at every size when it does not (each launch waits
+for a time slice), so ``numerics.threads = "auto"`` is serial below ``constants.THREADS_AUTO_MIN_GRAINS`` and
+under load.
 """
 import functools
+import os
 import threading
 import types
 
@@ -45,6 +47,10 @@ def use_threads(n: int) -> int:
     clamped to numba's pool (NUMBA_NUM_THREADS). Returns the count in use. Only n > 1 starts numba's pool."""
     n = max(1, min(int(n), numba.config.NUMBA_NUM_THREADS))
     if n > 1:
+        # libgomp reads this when numba's pool starts (the first set_num_threads). Its default spins idle threads
+        # after every launch; on the shared 2-core machine (load 3-7) that made 2 threads 0.1-0.4x of 1 at 1e4
+        # grains, passive 1.0x (benchmarks/dem_throughput.py --threads-scaling, same load, back to back)
+        os.environ.setdefault("OMP_WAIT_POLICY", "passive")
         numba.set_num_threads(n)
     _CHOICE.threads = n
     return n

@@ -52,11 +52,18 @@ AUTO_HEIGHT_MIN_HEADROOM = 50.0  # [d]
 
 # --- Threads: numerics.threads = "auto" (issue 12 item 3; scene/numerics.py resolved_threads) ---
 # Below this many grains (glued ones included) the kernels run serially; at or above it on every core, unless
-# the load average is at least the core count. Measured (benchmarks/dem_throughput.py --threads-scaling, 2-core
-# machine shared with a CI run, load average 5-7, 2026-12-23): 2 threads never won a block of steps from 1.1e3
-# to 1.1e5 grains (0.07-0.36x: each parallel launch waited ~15 ms for a time slice on the busy core, hence the
-# load rule); in the best single steps of many (moments both cores were free) they won from the smallest bed
-# on (1.28x at 1.1e3, 1.61x at 3.4e3 grains) while the larger beds' steps were longer than any free moment.
-# Kept at the paper bed's size: below it a serial step is < 2 ms, so the launches (6 per step, 3 more per
-# neighbour build) weigh most.
+# the 1-minute load average is at least the core count. Measured with benchmarks/dem_throughput.py
+# --threads-scaling (wall per step, 1 and 2 threads interleaved on one bed, best block; 2-core machine shared
+# with a CI run, 2026-12-23): at load 2-3, 2 threads first won at 3.4e3 grains (1.19x) in one run and at 1.1e4
+# (1.35x) in the next; 1.1e3 lost in both (0.6x: 6 launches per step against a 0.16 ms serial step); 3.4e4:
+# 1.34x / 1.83x. At load 5-7 they lost at every size to 1.1e5 (0.07-0.36x with libgomp's spinning wait, still
+# about 1x or less with the passive wait _jit sets, at load 3), hence the load rule.
 THREADS_AUTO_MIN_GRAINS = 10_000  # [grains]
+
+# --- OpenFOAM x-z channel: how a call converges (issue 12 item 7; coupling/openfoam/channel.py) ---
+# simpleFoam runs of snapshots every RRE_INTERVAL SIMPLE iterations and their reduced rank extrapolation, stopped
+# when it moves U by less than CHANNEL_TOLERANCE u*. Measured on the bump example (cold call, K = 250): 5
+# snapshots from 250 leave 1e-3 u*, 6 leave 3e-4 u*, where the 6000 plain iterations of before leave ~1e-2 u*
+# (benchmarks/fluid_backends.py --bump). Defaults of fluid.openfoam.rre_interval / channel_tolerance.
+RRE_INTERVAL = 250  # [SIMPLE iterations] between snapshots (0: one plain run of max_iterations)
+CHANNEL_TOLERANCE = 1e-3  # [u*] the stop rule

@@ -99,7 +99,7 @@ class Numerics(_Section):
         average (default ``os.getloadavg()``), and why.
 
         "auto": 1 below ``constants.THREADS_AUTO_MIN_GRAINS``; 1 when the load average is at least the cores
-        (they are busy: every parallel launch then waits for a time slice, measured 3-14x slower); else every
+        (they are busy: every parallel launch then waits for a time slice; measured 0.07-0.36x of serial); else every
         core. 0: every core; n: n, at most the cores.
         """
         cores = available_cores() if cores is None else max(1, int(cores))
