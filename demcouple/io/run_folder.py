@@ -31,8 +31,8 @@ import numpy as np
 
 from demcouple.io.hdf5 import RunFileReader, Snapshot
 from demcouple.io.summary import read_summary
-from demcouple.scene import (RESOLVED_SCENE_FILE, Scene, SceneError, load_scene, scene_from_dict,
-                             with_older_defaults)
+from demcouple.scene import Scene, SceneError, load_scene, scene_from_dict
+from demcouple.scene.compat import RESOLVED_SCENE_FILE, with_older_defaults
 
 __all__ = ["RunFolder", "Snapshot", "open_run", "RUN_FILE", "SUMMARY_FILE", "SCENE_FILE"]
 

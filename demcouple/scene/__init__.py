@@ -41,7 +41,7 @@ The scene imports nothing from ``demcouple.dem``: the contact-time closed forms 
 ``demcouple.contact_time``.
 """
 from demcouple.scene.bounds import auto_domain_height, ballistic_top_height, quasi2d_width_range
-from demcouple.scene.compat import LATER_KEYS, RESOLVED_SCENE_FILE, with_older_defaults, without_later_defaults
+from demcouple.scene.compat import LATER_KEYS, without_later_defaults
 from demcouple.scene.defaults import (BED_PACKING_FRACTION_3D, DEFAULT_BED_CACHE, DEFAULT_BED_LAYERS, DEFAULT_SKIN,
                                       MIN_HEADROOM, PERIODS_PER_CONTACT_DISTANCE)
 from demcouple.scene.domain import Domain
@@ -76,8 +76,6 @@ __all__ = [
     "PERIODS_PER_CONTACT_DISTANCE",
     "LATER_KEYS",
     "without_later_defaults",
-    "with_older_defaults",
-    "RESOLVED_SCENE_FILE",
     "auto_domain_height",
     "ballistic_top_height",
     "quasi2d_width_range",

@@ -15,6 +15,9 @@ LATER_KEYS: dict[tuple[str, ...], Any] = {
     ("fluid", "openfoam", "predictor"): "newton",
     ("numerics", "preset"): "balanced",  # issue 13 item 4
     ("fluid", "deposit"): "slices",  # issue 12 item 2: older runs deposited slice by slice
+    ("fluid", "openfoam", "rre_interval"): 0,  # issue 12 item 7: older x-z calls were one plain run
+    ("fluid", "openfoam", "channel_tolerance"): 1e-3,
+    ("fluid", "openfoam", "p_solver_2d"): "PCG",
 }
 
 

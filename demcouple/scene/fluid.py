@@ -30,6 +30,12 @@ class OpenFOAMOptions(_Section):
     bed_profile: str = ""  # "" = flat | "bump" (dims = 2)
     bump_height: float = 1.0  # [d]
     bump_width: float = 20.0  # [d]
+    # dims = 2, how a call converges (issue 12 item 7, coupling/openfoam/channel.py): snapshots every rre_interval
+    # SIMPLE iterations and their reduced rank extrapolation until it moves U by < channel_tolerance u*
+    # (0 = one plain run of max_iterations, every x-z run before); p by GAMG (relTol 0.01) or PCG (the column's)
+    rre_interval: int = C.RRE_INTERVAL  # [SIMPLE iterations]
+    channel_tolerance: float = C.CHANNEL_TOLERANCE  # [u*]
+    p_solver_2d: str = "GAMG"
 
     def _validate(self) -> None:
         k = self._key
@@ -53,6 +59,11 @@ class OpenFOAMOptions(_Section):
                        "a non-flat bed profile needs fluid.openfoam.dims = 2")
         _range(k("bump_height"), self.bump_height, 0.0, meaning="the bump height [d]")
         _range(k("bump_width"), self.bump_width, 0.0, lo_open=True, meaning="the bump width [d]")
+        _range(k("rre_interval"), self.rre_interval, 0, meaning="the SIMPLE iterations between extrapolation "
+               "snapshots", fix=f"default {C.RRE_INTERVAL}; 0 = one plain run of max_iterations")
+        _range(k("channel_tolerance"), self.channel_tolerance, 0.0, lo_open=True,
+               meaning="the x-z call's stopping tolerance [u*]", fix=f"default {C.CHANNEL_TOLERANCE:g}")
+        _choice(k("p_solver_2d"), self.p_solver_2d, ["GAMG", "PCG"], meaning="the x-z channel's pressure solver")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -50,7 +50,7 @@ def test_stop_rule_ends_within_its_tolerance_of_the_converged_answer(tmp_path):
     runs of the same case converged to the residual 1e-12 (no extrapolation, up to 40000 iterations), each
     call from its own previous answer."""
     from demcouple.coupling.openfoam import OpenFOAMFluid
-    from demcouple.coupling.openfoam.channel import CHANNEL_TOLERANCE
+    from demcouple.constants import CHANNEL_TOLERANCE
     from demcouple.fluid.grid import make_grid
 
     nx = 4

@@ -83,13 +83,14 @@ def test_old_resolved_scene_without_the_deposit_key_keeps_the_slice_deposit(tmp_
 def test_checkpoint_fingerprint_of_a_scene_is_what_it_was_before_the_picard_keys(fluid, digest):
     """--resume of an old run folder: its checkpoint holds the scene fingerprint computed before
     fluid.openfoam.picard_max, picard_tolerance and predictor existed (digests made with the scene module of
-    16b7c87); the same scene, now with the keys at their defaults and fluid.deposit at what every older run did
-    ("slices"), must give the same fingerprint, and a non-default value a different one. The new default
-    deposit ("prefix") gives another trajectory, so another fingerprint: resume refuses it."""
+    16b7c87); the same scene, now with the keys at their defaults and the keys whose default changed since at
+    what every older run did (fluid.deposit = "slices", the plain x-z call: what a run folder's
+    scene.resolved.toml without them loads as, compat.with_older_defaults), must give the same fingerprint, and a
+    non-default value a different one. Today's defaults give another trajectory, so another fingerprint."""
     from demcouple.io.checkpoint import scene_fingerprint
+    from demcouple.scene.compat import with_older_defaults
 
-    old = {**fluid, "deposit": "slices"}
-    assert scene_fingerprint(scene_from_dict(with_(fluid=old))) == digest
+    assert scene_fingerprint(scene_from_dict(with_older_defaults(with_(fluid=fluid)))) == digest
     assert scene_fingerprint(scene_from_dict(with_(fluid=fluid))) != digest
-    other = scene_from_dict(with_(fluid={**old, "openfoam": {"picard_max": 5}}))
+    other = scene_from_dict(with_older_defaults(with_(fluid={**fluid, "openfoam": {"picard_max": 5}})))
     assert scene_fingerprint(other) != digest

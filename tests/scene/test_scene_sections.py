@@ -153,6 +153,35 @@ def test_openfoam_picard_keys_bad_values_name_the_key_and_range(key, value, frag
     expect_error(with_(fluid={"openfoam": {key: value}}), f"fluid.openfoam.{key}", fragment)
 
 
+def test_channel_convergence_and_deposit_keys_default_and_are_set_by_the_scene():
+    """Issue 12: fluid.deposit and the x-z call's fluid.openfoam.rre_interval / channel_tolerance / p_solver_2d
+    (defaults from demcouple.constants where they are measured numbers)."""
+    from demcouple import constants as C
+
+    scene = scene_from_dict(with_())
+    opts = scene.fluid.openfoam
+    assert scene.fluid.deposit == "prefix"
+    assert (opts.rre_interval, opts.channel_tolerance, opts.p_solver_2d) == (C.RRE_INTERVAL, C.CHANNEL_TOLERANCE,
+                                                                             "GAMG")
+    scene = scene_from_dict(apply_overrides(with_(), ['fluid.deposit="slices"', "fluid.openfoam.rre_interval=0",
+                                                      "fluid.openfoam.channel_tolerance=1e-4",
+                                                      'fluid.openfoam.p_solver_2d="PCG"']))
+    opts = scene.fluid.openfoam
+    assert (scene.fluid.deposit, opts.rre_interval, opts.channel_tolerance, opts.p_solver_2d) == \
+        ("slices", 0, 1e-4, "PCG")
+
+
+@pytest.mark.parametrize("key,value,fragment", [
+    ("openfoam.rre_interval", -1, ">= 0"), ("openfoam.rre_interval", 2.5, "an integer"),
+    ("openfoam.channel_tolerance", 0.0, "> 0"), ("openfoam.p_solver_2d", "GMRES", '"GAMG" | "PCG"'),
+    ("deposit", "exact", '"prefix" | "slices"'),
+])
+def test_channel_convergence_and_deposit_keys_bad_values_name_the_key(key, value, fragment):
+    section, _, name = key.rpartition(".")
+    fluid = {section: {name: value}} if section else {name: value}
+    expect_error(with_(fluid=fluid), f"fluid.{key}", fragment)
+
+
 # --- material -------------------------------------------------------------------------------------------
 def test_material_and_physics_both_given():
     d = with_(material={"preset": "earth_air", "diameter": 2.5e-4, "u_star": 0.4})

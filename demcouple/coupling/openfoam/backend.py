@@ -15,14 +15,14 @@ from pathlib import Path
 import numpy as np
 
 from demcouple.constants import KAPPA, MIXING_LENGTH_RC
+from demcouple.constants import CHANNEL_TOLERANCE, RRE_INTERVAL
 from demcouple.coupling import exchange_format as xf
 from demcouple.coupling.openfoam.case import (FACE_DIRECTION, P_RELAXATION_1D, P_SOLVER_2D, SOURCE_FREQUENCY,
                                               TEMPLATE_DIR, U_RELAXATION, U_RELAXATION_2D, OpenFOAMCase,
                                               OpenFOAMSolverError,
                                               _pack_directory, _tail, _unpack_directory, control_volume_faces,
                                               find_openfoam, resample_faces)
-from demcouple.coupling.openfoam.channel import (CHANNEL_TOLERANCE, DEFAULT_CLOSURE_FILTER, RRE_INTERVAL,
-                                                 ChannelSolve)
+from demcouple.coupling.openfoam.channel import DEFAULT_CLOSURE_FILTER, ChannelSolve
 from demcouple.coupling.openfoam.column import ColumnSolve
 from demcouple.fluid.grid import scene_grid
 from demcouple.fluid.mixing_length import (MixingLengthColumn, integrate_mixing_length, stress_from_balance,
@@ -57,7 +57,8 @@ class OpenFOAMFluid(ColumnSolve, ChannelSolve):
                    picard_tolerance=float(opts.picard_tolerance),
                    kappa=float(scene.fluid.kappa), R_c=float(scene.fluid.R_c),
                    predictor=str(opts.predictor), nx=nx, lx=lx,
-                   closure_filter=int(opts.closure_filter))
+                   closure_filter=int(opts.closure_filter), rre_interval=int(opts.rre_interval),
+                   channel_tolerance=float(opts.channel_tolerance), p_solver_2d=str(opts.p_solver_2d))
 
     @classmethod
     def from_parameters(cls, rho_f: float, nu: float, tau: float, faces, run_dir, *, closure: str = "duran",

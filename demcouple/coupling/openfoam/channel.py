@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from demcouple.constants import CHANNEL_TOLERANCE, RRE_INTERVAL
 from demcouple.coupling import exchange_format as xf
 from demcouple.coupling.openfoam.extrapolation import rre_limit
 from demcouple.fluid.mixing_length import PHI_FLOOR, integrate_mixing_length
@@ -22,11 +23,9 @@ DEFAULT_CLOSURE_FILTER = 0  # x-z channel: closure filter width in columns (0 or
 # Convergence of a call (issue 12 item 7): simpleFoam runs of RRE_SNAPSHOTS - 1 chunks of RRE_INTERVAL SIMPLE
 # iterations, each chunk's end written; the reduced rank extrapolation of those snapshots (extrapolation.py) is
 # written back as U. Stop rule: the extrapolation moved U by less than CHANNEL_TOLERANCE u* (max over cells), or
-# max_iterations were spent. Measured on the bump example (cold call, K = 250): 5 snapshots from 250 leave 1e-3
-# u*, 6 leave 3e-4 u*, where the 6000 plain iterations of before leave ~1e-2 u* (benchmarks/fluid_backends.py).
-RRE_INTERVAL = 250          # [SIMPLE iterations] between snapshots (0: one plain run of max_iterations)
+# max_iterations were spent. RRE_INTERVAL and CHANNEL_TOLERANCE (scene keys fluid.openfoam.rre_interval /
+# channel_tolerance) and their measurement live in demcouple/constants.py.
 RRE_SNAPSHOTS = 5           # snapshots per run, its start included (RRE over 4 differences)
-CHANNEL_TOLERANCE = 1e-3    # [u*] the stop rule
 
 
 class ChannelSolve:
