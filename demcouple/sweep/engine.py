@@ -67,6 +67,16 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def worker_environment(n_workers: int, cores: int | None = None) -> dict[str, str]:
+    """Environment of the local cluster's worker processes: each worker's Numba pool gets its share of the cores
+    (``NUMBA_NUM_THREADS`` = cores // workers, at least 1), so that ``numerics.threads = "auto"`` in n points at
+    once does not put n × cores threads on the cores. A ``NUMBA_NUM_THREADS`` the user set is kept."""
+    if os.environ.get("NUMBA_NUM_THREADS", "").strip():
+        return {"NUMBA_NUM_THREADS": os.environ["NUMBA_NUM_THREADS"].strip()}
+    cores = default_workers() if cores is None else cores
+    return {"NUMBA_NUM_THREADS": str(max(1, cores // max(1, n_workers)))}
+
+
 def _with_absolute_bed_cache(scene):
     """A relative run.bed_cache made absolute (the workers may start elsewhere); the trajectory is unchanged."""
     cache = scene.run.bed_cache
@@ -199,7 +209,9 @@ def _start_cluster(scheduler: str | None, workers: int | None):
         except (OSError, TimeoutError, ValueError) as exc:
             raise SweepError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler there "
                              f"({tasks.one_line(exc)})") from None
-    cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
+    n_workers = workers or default_workers()
+    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                           env=worker_environment(n_workers),  # the kernels' threads: the worker's share of cores
                            dashboard_address=":0", silence_logs=logging.ERROR,  # any free port
                            preload=["demcouple.sweep.worker_setup"])  # Ctrl-C: the sweep stops them, at a checkpoint
     return Client(cluster), cluster

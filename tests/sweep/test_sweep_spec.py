@@ -135,3 +135,16 @@ def test_the_example_and_the_docs_sweep_files_load(tmp_path):
         sweep = load_sweep(path)
         assert len(sweep.points) == (3 if i == 0 else 4 * 2 * 2 + 1)
     assert sweep.points[-1].scene.physics.slope_deg == 2.0
+
+
+def test_local_workers_share_the_cores_among_their_kernel_threads(monkeypatch):
+    """Each local worker's Numba pool gets cores // workers threads (numerics.threads = "auto" in two 10^4-grain
+    points at once must not run 2 x cores threads); a NUMBA_NUM_THREADS the user set is kept."""
+    from demcouple.sweep.engine import worker_environment
+
+    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    assert worker_environment(2, cores=2) == {"NUMBA_NUM_THREADS": "1"}
+    assert worker_environment(2, cores=16) == {"NUMBA_NUM_THREADS": "8"}
+    assert worker_environment(4, cores=2) == {"NUMBA_NUM_THREADS": "1"}
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "3")
+    assert worker_environment(2, cores=16) == {"NUMBA_NUM_THREADS": "3"}
