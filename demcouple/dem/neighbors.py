@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from demcouple._jit import jit, jit_parallel, prange
+from demcouple._jit import jit, jit_inline, jit_parallel, prange
 from demcouple.dem.periodic import minimum_image
 
 
@@ -206,15 +206,21 @@ def build_transpose(n, row_start, pair_j, col_start, col_pair):
             cursor[j] += 1
 
 
+@jit_inline
+def displacement_squared(position, reference, i, length, width):
+    """Grain i's squared displacement since the list was built (minimum image in periodic directions)."""
+    dx = minimum_image(position[i, 0] - reference[i, 0], length)
+    dy = minimum_image(position[i, 1] - reference[i, 1], width)
+    dz = position[i, 2] - reference[i, 2]
+    return dx * dx + dy * dy + dz * dz
+
+
 @jit
 def max_displacement_squared(position, reference, length, width):
     """Largest squared displacement since the list was built (minimum image in periodic directions)."""
     best = 0.0
     for i in range(position.shape[0]):
-        dx = minimum_image(position[i, 0] - reference[i, 0], length)
-        dy = minimum_image(position[i, 1] - reference[i, 1], width)
-        dz = position[i, 2] - reference[i, 2]
-        d2 = dx * dx + dy * dy + dz * dz
+        d2 = displacement_squared(position, reference, i, length, width)
         if d2 > best:
             best = d2
     return best
@@ -231,10 +237,7 @@ def two_largest_displacements(position, reference, length, width):
     first = 0.0
     second = 0.0
     for i in range(position.shape[0]):
-        dx = minimum_image(position[i, 0] - reference[i, 0], length)
-        dy = minimum_image(position[i, 1] - reference[i, 1], width)
-        dz = position[i, 2] - reference[i, 2]
-        d2 = dx * dx + dy * dy + dz * dz
+        d2 = displacement_squared(position, reference, i, length, width)
         if d2 > first:
             second = first
             first = d2

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from openfoam_support import GA, NU, OPENFOAM_MARKS, RHO_F, S, TAU, THETA, U_STAR  # noqa: F401
+from openfoam_support import (GA, NU, OPENFOAM_MARKS, RHO_F, S, TAU, THETA, U_STAR,  # noqa: F401
+                              porous_bump_inputs)
 
 pytestmark = OPENFOAM_MARKS
 L = 40.0
@@ -67,12 +68,7 @@ def test_bump_accelerates_the_flow_over_the_crest(tmp_path):
 
 def _resume_inputs(faces, nx):
     """A porous bed with a 1.5 d bump (the test above), per column; f = B ū_prev follows each column's u_prev."""
-    z = 0.5 * (faces[1:] + faces[:-1])
-    x = (np.arange(nx) + 0.5) * L / nx
-    zb = 5.0 + 1.5 * np.cos(np.pi * (x - L / 2) / L) ** 2
-    phi = 0.6 * 0.5 * (1.0 - np.tanh((z[None, :] - zb[:, None]) / 0.5))
-    B = 10.0 * 18.0 * NU * RHO_F * phi / (1.0 - phi) ** 3.1
-    return phi, B
+    return porous_bump_inputs(faces, nx, L)
 
 
 @pytest.mark.parametrize("rre_interval", [250, 50])   # 250: one plain run of 150; 50: 3 snapshots + RRE

@@ -4,7 +4,7 @@ fully converged answer; and the extrapolation itself is exact for a linear itera
 
 import numpy as np
 
-from openfoam_support import NU, OPENFOAM_MARKS, RHO_F, TAU, U_STAR
+from openfoam_support import NU, OPENFOAM_MARKS, RHO_F, TAU, U_STAR, porous_bump_inputs
 
 from demcouple.coupling.openfoam.extrapolation import rre_limit
 
@@ -29,12 +29,7 @@ def test_rre_limit_is_exact_for_a_linear_iteration_with_few_slow_modes():
 
 
 def _bump_inputs(faces, nx):
-    z = 0.5 * (faces[1:] + faces[:-1])
-    x = (np.arange(nx) + 0.5) * L / nx
-    zb = 5.0 + 1.5 * np.cos(np.pi * (x - L / 2) / L) ** 2
-    phi = 0.6 * 0.5 * (1.0 - np.tanh((z[None, :] - zb[:, None]) / 0.5))
-    B = 10.0 * 18.0 * NU * RHO_F * phi / (1.0 - phi) ** 3.1
-    return phi, B
+    return porous_bump_inputs(faces, nx, L)
 
 
 def _needs_openfoam(test):
