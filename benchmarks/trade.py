@@ -79,7 +79,7 @@ FULL = Profile(
            "grid_dz": [0.025, 0.1, 0.2],                       # d; 0.05 is the baseline
            "length": [50.0, 200.0, 400.0, 1181.0],             # d; 100 d is the baseline
            "window": [0.25, 0.5, 2.0],                         # x run.duration of the baseline
-           "profile_every": [0, 1, 20, 100],                   # DEM steps; 5 is the baseline, 0 = off
+           "profile_every": [0, 1, 20, 100],                   # DEM steps; the example's (fluvial 5, aeolian 45) is the baseline, 0 = off
            "dims": [{"domain.dims": "3d", "domain.width": 4.0}],
            "openfoam": [20, 100, 500],                         # its coupling interval [DEM steps]
            "preset": ["fast", "balanced", "accurate"],
