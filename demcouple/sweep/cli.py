@@ -1,4 +1,4 @@
-"""``demcouple sweep SWEEP.toml --out DIR [--scheduler ADDRESS] [--workers N] [--set key=value ...]``.
+"""``demcouple sweep SWEEP.toml --out DIR [--archive ARCHIVE] [--scheduler ADDRESS] [--workers N] [--set k=v ...]``.
 
 Exit status: 0 every point finished (and the analysis ran, unless --no-analysis); 2 bad input (the sweep file,
 an override, the options, a scheduler that cannot be reached: one line naming the key, nothing run); 3 some
@@ -25,6 +25,10 @@ def add_parser(subparsers):
                     "Finished points are skipped and interrupted ones resume: start the same command again.")
     s.add_argument("sweep", metavar="SWEEP.toml", help="sweep file (docs/sweeps.md)")
     s.add_argument("--out", required=True, metavar="DIR", help="sweep folder (created; reused to resume)")
+    s.add_argument("--archive", metavar="ARCHIVE",
+                   help="keep each finished point's summary.json and scene.resolved.toml (and a checkpoint a "
+                        "series still needs) in ARCHIVE/<name>/ (small: commit it); points found there are "
+                        "restored, not run (a fresh clone continues the campaign)")
     s.add_argument("--scheduler", metavar="ADDRESS",
                    help="an existing Dask scheduler, e.g. tcp://host:8786 (default: a local cluster)")
     s.add_argument("--workers", type=int, metavar="N",
@@ -68,15 +72,20 @@ def cmd_sweep(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         return _error(f"--out {out}: cannot create the sweep folder ({exc.strerror or exc})")
+    if args.archive is not None and Path(args.archive).exists() and not Path(args.archive).is_dir():
+        return _error(f"--archive {args.archive}: not a folder")
     try:
         result = run_sweep(sweep, out, scheduler=args.scheduler, workers=args.workers,
-                           analysis=not args.no_analysis, progress=None if args.quiet else sys.stderr)
+                           analysis=not args.no_analysis, progress=None if args.quiet else sys.stderr,
+                           archive=args.archive)
     except SweepError as exc:  # the scheduler cannot be reached
         return _error(str(exc))
     failed = result.failed + result.interrupted
     n = len(sweep.points)
     print(f"{n - len(failed)} of {n} points finished ({len(result.skipped)} skipped as finished before), "
-          f"{len(failed)} failed; table {out / 'sweep.csv'}"
+          f"{len(failed)} failed"
+          + (f", {len(result.restored)} restored from the archive" if result.restored else "")
+          + f"; table {out / 'sweep.csv'}"
           + (f", analysis {out / 'analysis'}" if result.analysis is True else ""))
     for name in failed:
         print(f"  {name}: {result.rows[name].get('reason', '')}", file=sys.stderr)

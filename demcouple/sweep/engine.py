@@ -12,7 +12,11 @@ fails is reported with its reason and stops nothing else. With ``[sweep] continu
 submitted with its predecessor's task as an argument, so that Dask starts it only once that one has finished (a
 predecessor that failed or was interrupted leaves it not run); it starts from the predecessor's folder
 (``run_point``'s ``from_run``) and needs no bed. Progress (done / running / failed, ETA) goes to
-``progress`` (stderr) one line per change.
+``progress`` (stderr) one line per change. With ``archive`` (``--archive ARCHIVE``, ``archive.py``) each point that
+finishes is copied to ``ARCHIVE/<name>/`` (summary.json, scene.resolved.toml; its checkpoint.npz while a point
+continuing from it has not finished), and a point whose folder is missing but whose archived copy fits its scene is
+restored from there and counted as done (a restored predecessor without a checkpoint whose successor must run is
+run again).
 """
 from __future__ import annotations
 
@@ -30,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
+from demcouple.sweep import archive as archive_files
 from demcouple.sweep import tasks
 from demcouple.sweep.spec import Sweep, SweepError, SweepPoint
 from demcouple.sweep.table import TABLE_NAME, read_table, summary_numbers, write_table
@@ -47,7 +52,7 @@ PROGRESS_HEARTBEAT = 60.0  # [s] a progress line at least this often while nothi
 @dataclass
 class SweepResult:
     """What a sweep did: ``rows`` (point name -> sweep.csv row), the names ``done``, ``failed``, ``skipped``
-    (finished before this invocation), ``interrupted``; ``analysis`` None (not run), True, or the reason it
+    (finished before this invocation), ``interrupted``, ``restored`` (from the archive); ``analysis`` None (not run), True, or the reason it
     failed."""
 
     out_dir: Path
@@ -56,6 +61,7 @@ class SweepResult:
     failed: list[str] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
     interrupted: list[str] = field(default_factory=list)
+    restored: list[str] = field(default_factory=list)  # restored from --archive: done, only their summaries here
     analysis: Any = None
 
 
@@ -218,8 +224,10 @@ def _start_cluster(scheduler: str | None, workers: int | None):
 
 
 def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: int | None = None,
-              analysis: bool = True, progress: TextIO | None = sys.stderr) -> SweepResult:
+              analysis: bool = True, progress: TextIO | None = sys.stderr, archive=None) -> SweepResult:
     """Run every point of ``sweep`` that is not finished into ``out_dir/points/<name>``; see the module docstring.
+
+    ``archive``: a folder that keeps the finished points' small files across machines (module docstring).
 
     Raises what interrupts it (KeyboardInterrupt, the CLI's signal exception) after asking the running points to
     stop at a checkpoint and writing sweep.csv.
@@ -238,7 +246,9 @@ def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: i
     def save() -> None:
         write_table(table, [result.rows[n] for n in order if n in result.rows], sweep.keys)
 
+    prog = _Progress(progress, len(points), workers or 1, 0)
     todo: list[str] = []
+    fresh: set[str] = set()  # todo points with no run of their own here (an archived copy may stand in)
     for name, point in points.items():
         state, why = tasks.point_state(points_dir / name, point.scene)
         if state == "done":
@@ -252,12 +262,36 @@ def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: i
             result.failed.append(name)
         else:
             todo.append(name)
+            if state == "fresh" and not (points_dir / name / "run.h5").exists():
+                fresh.add(name)
+    store = Path(archive).resolve() if archive is not None else None
+    successors = {n: [m for m, p in points.items() if p.previous == n] for n in points}
+
+    def is_finished(n: str) -> bool:
+        return n in result.skipped or n in result.restored or n in result.done
+
+    def needs_checkpoint(n: str) -> bool:  # a point continuing from n has not finished
+        return any(not is_finished(s) for s in successors[n])
+
+    def archive_point(n: str) -> None:
+        try:
+            archive_files.save(store, n, points_dir / n, needs_checkpoint(n))
+            before = points[n].previous
+            if before is not None and not needs_checkpoint(before):
+                archive_files.drop_checkpoint(store, before)
+        except OSError as exc:  # the archive is a copy: never fail the sweep for it
+            prog.say(f"archive: cannot copy {n} to {store / n} ({tasks.one_line(exc)})")
+
+    if store is not None:
+        _restore(points, points_dir, store, todo, fresh, successors, previous, result, prog)
+        for name in result.skipped + result.restored:  # what finished before --archive was given is kept too
+            archive_point(name)
     for name in todo:  # until it finishes again, a point to run keeps the row of the invocation before
         if name in previous:
             result.rows[name] = dict(previous[name])
     save()
     client = cluster = None
-    prog = _Progress(progress, len(points), workers or 1, len(result.skipped))
+    prog.done = len(result.skipped) + len(result.restored)
     prog.failed = len(result.failed)
     if result.skipped:
         prog.say(f"{len(result.skipped)} of {len(points)} points already finished (skipped)")
@@ -305,10 +339,11 @@ def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: i
                 futures[fut] = name
                 submitted[name] = fut
             prog.report(force=True)
-            _collect(client, futures, points, result, prog, save)
+            _collect(client, futures, points, result, prog, save, archive_point if store else None)
     except BaseException as exc:
         if client is not None and futures and not isinstance(exc, Exception):
-            _stop_running(client, futures, points, result, prog, save, getattr(exc, "reason", "SIGINT"), token)
+            _stop_running(client, futures, points, result, prog, save, getattr(exc, "reason", "SIGINT"), token,
+                          archive_point if store else None)
         raise
     finally:
         save()
@@ -336,7 +371,55 @@ def _record_of(fut) -> dict:
     return fut.result()
 
 
-def _take(fut, futures, points, result, prog, save) -> None:
+def _restore(points, points_dir: Path, store: Path, todo: list[str], fresh: set[str], successors, previous,
+             result: SweepResult, prog: _Progress) -> None:
+    """Restore from the archive every point to run whose folder holds no run of its own and whose archived copy
+    fits its scene (removed from ``todo``, added to ``result.restored`` with its row). A point restored without a
+    checkpoint.npz (now or by an earlier invocation) that a point still to run continues from is run again."""
+    restorable: set[str] = set()
+    for name in todo:
+        fits, why = archive_files.archived_copy(store, name, points[name].scene)
+        if fits and name in fresh:
+            restorable.add(name)
+        elif fits:
+            prog.say(f"{name}: not restored from {store / name}: its folder holds a run of its own (run here)")
+        elif why:
+            prog.say(f"{name}: not restored from {store / name}: {why}; running it")
+
+    def has_checkpoint(n: str) -> bool:
+        return (points_dir / n / archive_files.CHECKPOINT).exists() or (
+            n in restorable and archive_files.has_checkpoint(store, n))
+
+    changed = True
+    while changed:  # running a point again may need its own predecessor's checkpoint: until nothing changes
+        changed = False
+        must_run = set(todo) - restorable
+        earlier = [s for s in result.skipped if archive_files.is_restored(points_dir / s)]
+        for name in sorted(restorable) + earlier:
+            waiting = [s for s in successors[name] if s in must_run]
+            if waiting and not has_checkpoint(name):
+                prog.say(f"{name}: restored without checkpoint.npz, which {waiting[0]} continues from: running it "
+                         f"again")
+                if name in restorable:
+                    restorable.discard(name)
+                else:  # its folder holds only the restored files
+                    shutil.rmtree(points_dir / name)
+                    result.skipped.remove(name)
+                    del result.rows[name]
+                    todo.append(name)
+                changed = True
+    for name in [n for n in todo if n in restorable]:
+        archive_files.restore(store, name, points_dir / name)
+        summary = tasks._read_summary(points_dir / name)
+        row_before = previous.get(name) or {"wall_s": (summary or {}).get("wall_seconds")}  # the run's wall time
+        result.rows[name] = _row(points[name], {"status": "done", "wall_s": None, "summary": summary}, row_before)
+        result.restored.append(name)
+        todo.remove(name)
+    if result.restored:
+        prog.say(f"{len(result.restored)} of {len(points)} points restored from the archive {store} (not run)")
+
+
+def _take(fut, futures, points, result, prog, save, archive_point=None) -> None:
     name = futures[fut]
     record = _record_of(fut)
     if record.get("summary") is None:
@@ -346,6 +429,8 @@ def _take(fut, futures, points, result, prog, save) -> None:
     {"done": result.done, "interrupted": result.interrupted}.get(status, result.failed).append(name)
     prog.finished(name, status, record.get("wall_s", math.nan))
     save()
+    if status == "done" and archive_point is not None:
+        archive_point(name)
     if status == "done":
         s = record.get("summary") or {}
         q = s.get("Q_star")
@@ -356,7 +441,7 @@ def _take(fut, futures, points, result, prog, save) -> None:
     prog.report()
 
 
-def _collect(client, futures, points, result, prog, save) -> None:
+def _collect(client, futures, points, result, prog, save, archive_point=None) -> None:
     from distributed import wait
 
     pending = set(futures)
@@ -366,7 +451,7 @@ def _collect(client, futures, points, result, prog, save) -> None:
         except TimeoutError:
             done = set()
         for fut in done:
-            _take(fut, futures, points, result, prog, save)
+            _take(fut, futures, points, result, prog, save, archive_point)
         if not done:
             try:
                 prog.n_workers = max(1, len(client.scheduler_info().get("workers", {})))
@@ -375,7 +460,8 @@ def _collect(client, futures, points, result, prog, save) -> None:
             prog.report()
 
 
-def _stop_running(client, futures, points, result, prog, save, reason: str, token: str) -> None:
+def _stop_running(client, futures, points, result, prog, save, reason: str, token: str,
+                  archive_point=None) -> None:
     """Ask every worker's running point to stop at a checkpoint; take what comes back within STOP_GRACE."""
     from distributed import wait
 
@@ -395,13 +481,20 @@ def _stop_running(client, futures, points, result, prog, save, reason: str, toke
     done = [f for f in running if f.done()]
     for fut in done:
         if fut.status == "finished":
-            _take(fut, futures, points, result, prog, save)
+            _take(fut, futures, points, result, prog, save, archive_point)
 
 
 def _analyze(sweep: Sweep, out: Path, result: SweepResult, prog: _Progress):
     """``postprocess.analyze`` of the finished points into OUT/analysis (True, or the reason it failed)."""
-    finished = [out / POINTS_FOLDER / n for n in (p.name for p in sweep.points)
-                if result.rows.get(n, {}).get("status") == "done"]
+    done = [out / POINTS_FOLDER / n for n in (p.name for p in sweep.points)
+            if result.rows.get(n, {}).get("status") == "done"]
+    finished = [p for p in done if (p / "run.h5").exists()]
+    summaries_only = [p.name for p in done if p not in finished]
+    if summaries_only:  # restored from the archive: their numbers are in sweep.csv, their run.h5 is elsewhere
+        prog.say(f"{len(summaries_only)} finished points have only their summaries (no run.h5), left out of the "
+                 f"analysis: {', '.join(summaries_only)}")
+    if not finished and summaries_only:
+        return None
     if not finished:
         prog.say("no finished point: no analysis")
         return "no finished point"
