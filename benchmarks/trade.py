@@ -27,7 +27,11 @@ preset points, presets.json (docs/results/trade/README.md).
     .venv/bin/python benchmarks/trade.py --out runs/trade --analyze-only      # the tables of what finished so far
 
 The full measurement writes its tables to docs/results/trade/ (``--results``); the pilot writes to OUT/results
-and never to docs/ (its numbers describe tiny scenes, not the presets).
+and never to docs/ (its numbers describe tiny scenes, not the presets). The full measurement spans sessions and
+machines: it runs each regime's sweep with ``--archive docs/results/trade/archive/<regime>`` (``--archive``;
+docs/sweeps.md 'Campaigns across machines'), where every finished point leaves its summary.json and
+scene.resolved.toml (and a checkpoint a series still needs); commit that folder, and the same command on a fresh
+clone restores those points instead of running them. The pilot archives nothing unless given ``--archive``.
 """
 from __future__ import annotations
 
@@ -52,6 +56,7 @@ REGIMES = {  # regime -> (example scene, keys set on it)
 MANIFEST = "trade_points.json"  # OUT/<regime>/: which point is which knob setting and seed
 SWEEP_FILE = "trade.toml"
 RESULTS = ROOT / "docs" / "results" / "trade"
+ARCHIVE = RESULTS / "archive"  # the full profile's sweep archive, ARCHIVE/<regime>/<point>/ (committed)
 
 
 @dataclass(frozen=True)
@@ -308,6 +313,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, help="local cluster: worker processes (default: one per core)")
     ap.add_argument("--results", type=Path, help="where the tables go (default: docs/results/trade/, pilot: "
                                                  "OUT/results)")
+    ap.add_argument("--archive", type=Path, help="sweep archive, one folder per regime under it (default: "
+                                                 "docs/results/trade/archive for the full profile, none for the pilot)")
     ap.add_argument("--dry-run", action="store_true", help="write the sweep files, list the points, run nothing")
     ap.add_argument("--rate", type=float, help="with --dry-run: wall seconds per particle-step to project the cost")
     ap.add_argument("--analyze-only", action="store_true", help="only the analysis of what finished")
@@ -317,6 +324,7 @@ def main(argv: list[str] | None = None) -> int:
     profile = PILOT if args.pilot else FULL
     out = args.out.resolve()
     results = args.results or (out / "results" if args.pilot else RESULTS)
+    archive = args.archive or (None if args.pilot else ARCHIVE)
     command = "python benchmarks/trade.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None
                                                                                   else sys.argv[1:]))
     source = f"{git_commit()}, {command}"
@@ -336,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
         from demcouple.sweep import load_sweep, run_sweep
 
         result = run_sweep(load_sweep(path), out / regime, scheduler=args.scheduler, workers=args.workers,
-                           analysis=False)
+                           analysis=False, archive=None if archive is None else archive / regime)
         print(f"trade: {regime}: {len(result.done) + len(result.skipped)} points finished, "
               f"{len(result.failed)} failed, {len(result.interrupted)} interrupted", flush=True)
         if result.failed:
