@@ -52,8 +52,8 @@ PROGRESS_HEARTBEAT = 60.0  # [s] a progress line at least this often while nothi
 @dataclass
 class SweepResult:
     """What a sweep did: ``rows`` (point name -> sweep.csv row), the names ``done``, ``failed``, ``skipped``
-    (finished before this invocation), ``interrupted``, ``restored`` (from the archive); ``analysis`` None (not run), True, or the reason it
-    failed."""
+    (finished before this invocation), ``interrupted``, ``restored`` (from the archive); ``analysis`` None (not
+    run), True, or the reason it failed."""
 
     out_dir: Path
     rows: dict[str, dict] = field(default_factory=dict)
