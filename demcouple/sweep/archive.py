@@ -9,6 +9,7 @@ never leaves a torn copy. On a fresh machine (the run folders gone) ``restore`` 
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import time
 from pathlib import Path
@@ -62,14 +63,26 @@ def is_restored(run_dir: Path) -> bool:
     return (Path(run_dir) / MARKER).exists()
 
 
+# the [run] line that names this machine's bed cache (the sweep makes it absolute for its workers): the archive is
+# committed and read on other machines, and [run] keys are not compared on restore
+_BED_CACHE_LINE = re.compile(r"^bed_cache = .*\n", re.MULTILINE)
+
+
+def _write_atomic(text: str, target: Path) -> None:
+    tmp = target.with_name(f".{target.name}.tmp{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, target)
+
+
 def save(archive: Path, name: str, run_dir: Path, with_checkpoint: bool) -> None:
     """Copy a finished point's summary.json and scene.resolved.toml (and its checkpoint.npz when
     ``with_checkpoint`` and the folder has one) into ``ARCHIVE/<name>/``; without ``with_checkpoint`` an archived
     checkpoint is removed."""
     folder = Path(archive) / name
     folder.mkdir(parents=True, exist_ok=True)
-    for f in ARCHIVED_FILES:
-        _copy_atomic(Path(run_dir) / f, folder / f)
+    _copy_atomic(Path(run_dir) / "summary.json", folder / "summary.json")
+    scene_text = (Path(run_dir) / "scene.resolved.toml").read_text()
+    _write_atomic(_BED_CACHE_LINE.sub("", scene_text), folder / "scene.resolved.toml")
     if with_checkpoint and (Path(run_dir) / CHECKPOINT).exists():
         _copy_atomic(Path(run_dir) / CHECKPOINT, folder / CHECKPOINT)
     elif not with_checkpoint:

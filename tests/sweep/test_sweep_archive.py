@@ -25,6 +25,8 @@ def test_a_deleted_out_folder_is_restored_from_the_archive(tmp_path, write_sweep
     names = [p.name for p in load_sweep(path).points]
     for name in names:
         assert sorted(f.name for f in (archive / name).iterdir()) == sorted(ARCHIVED_FILES)  # no series: no checkpoint
+        # committed and read on other machines: no line names this machine's bed cache
+        assert "bed_cache" not in (archive / name / "scene.resolved.toml").read_text()
     first = read_csv(out / "sweep.csv")
     shutil.rmtree(out)  # a fresh machine: only the archive is left
     r = cli("sweep", path, "--out", out, "--archive", archive, "--workers", "1")
@@ -58,13 +60,17 @@ def test_an_archived_copy_of_another_scene_is_not_restored(tmp_path, write_sweep
     assert archived.physics.Theta == 0.1
 
 
-@pytest.mark.slow
-def test_a_series_checkpoint_is_archived_while_a_successor_needs_it(tmp_path, write_sweep):
-    path = write_sweep(grid={"physics.Theta": [0.2, 0.3]}, set={"domain.height": 40.0}, text=SERIES)
-    sweep = load_sweep(path)
+def _series(tmp_path, write_sweep):
+    """A two-point continue_along series: (sweep, first point, its successor, out dir, archive dir)."""
+    sweep = load_sweep(write_sweep(grid={"physics.Theta": [0.2, 0.3]}, set={"domain.height": 40.0}, text=SERIES))
     (start,) = [p.name for p in sweep.points if p.previous is None]
     (successor,) = [p.name for p in sweep.points if p.previous is not None]
-    out, archive = tmp_path / "sweep", tmp_path / "archive"
+    return sweep, start, successor, tmp_path / "sweep", tmp_path / "archive"
+
+
+@pytest.mark.slow
+def test_a_series_checkpoint_is_archived_while_a_successor_needs_it(tmp_path, write_sweep):
+    sweep, start, successor, out, archive = _series(tmp_path, write_sweep)
     (out / "points").mkdir(parents=True)
     (out / "points" / successor).write_text("a file where the run folder should be")  # the successor fails
     result = run_sweep(sweep, out, workers=1, analysis=False, progress=None, archive=archive)
@@ -81,11 +87,7 @@ def test_a_series_checkpoint_is_archived_while_a_successor_needs_it(tmp_path, wr
 
 @pytest.mark.slow
 def test_a_restored_predecessor_without_checkpoint_is_run_again(tmp_path, write_sweep):
-    path = write_sweep(grid={"physics.Theta": [0.2, 0.3]}, set={"domain.height": 40.0}, text=SERIES)
-    sweep = load_sweep(path)
-    (start,) = [p.name for p in sweep.points if p.previous is None]
-    (successor,) = [p.name for p in sweep.points if p.previous is not None]
-    out, archive = tmp_path / "sweep", tmp_path / "archive"
+    sweep, start, successor, out, archive = _series(tmp_path, write_sweep)
     run_sweep(sweep, out, workers=1, analysis=False, progress=None, archive=archive)
     shutil.rmtree(archive / successor)  # the successor's copy lost: it must run, its predecessor's checkpoint gone
     shutil.rmtree(out)
