@@ -380,4 +380,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from demcouple.signals import main_stopping_points
+
+    sys.exit(main_stopping_points(main, name="trade"))

@@ -16,10 +16,11 @@ import tempfile
 import traceback
 from pathlib import Path
 
+from demcouple.signals import EXIT_SIGNAL, Interrupted, raise_on_signals  # EXIT_SIGNAL: part of this module's API
+
 EXIT_FAILURE = 1
 EXIT_BAD_INPUT = 2
 EXIT_RUN_FAILED = 3
-EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}  # 128 + signal number, the shell's convention
 
 
 def _error(message: str, status: int = EXIT_BAD_INPUT) -> int:
@@ -309,38 +310,27 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-class _Interrupted(BaseException):
-    """SIGINT/SIGTERM outside a simulation (start-up, analysis): ends the command with its exit status."""
-
-    def __init__(self, reason: str):
-        super().__init__(reason)
-        self.reason = reason
-
-
-def _raise_interrupted(signum, frame) -> None:
-    raise _Interrupted(signal.Signals(signum).name)
-
-
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    old = {sig: signal.signal(sig, _raise_interrupted) for sig in (signal.SIGINT, signal.SIGTERM)}
     command = argv[0] if argv else "demcouple"
     try:
-        if command in ("analyze", "law"):
-            from postprocess.cli import analyze_main, law_main
-
-            return (analyze_main if command == "analyze" else law_main)(argv[1:])
-        args = build_parser().parse_args(argv)
-        return args.func(args)
-    except _Interrupted as exc:
+        with raise_on_signals():
+            return _dispatch(command, argv)
+    except Interrupted as exc:
         what = "before the simulation started (no checkpoint, nothing to resume)" if command == "run" else ""
         print(f"demcouple: 'demcouple {command}' interrupted by {exc.reason} {what}".rstrip(), file=sys.stderr)
         return EXIT_SIGNAL[exc.reason]
     except Exception as exc:
         return _internal_error(exc, f"'demcouple {command}'")
-    finally:
-        for sig, handler in old.items():
-            signal.signal(sig, handler)
+
+
+def _dispatch(command: str, argv: list[str]) -> int:
+    if command in ("analyze", "law"):
+        from postprocess.cli import analyze_main, law_main
+
+        return (analyze_main if command == "analyze" else law_main)(argv[1:])
+    args = build_parser().parse_args(argv)
+    return args.func(args)
 
 
 if __name__ == "__main__":

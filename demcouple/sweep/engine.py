@@ -217,7 +217,8 @@ def _start_cluster(scheduler: str | None, workers: int | None):
                              f"({tasks.one_line(exc)})") from None
     n_workers = workers or default_workers()
     cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                           env=worker_environment(n_workers),  # the kernels' threads: the worker's share of cores
+                           env={**worker_environment(n_workers),  # the kernels' threads: the worker's share of cores
+                                tasks.LOCAL_WORKER_ENV: "1"},  # their Ctrl-C is the sweep's (worker_setup)
                            dashboard_address=":0", silence_logs=logging.ERROR,  # any free port
                            preload=["demcouple.sweep.worker_setup"])  # Ctrl-C: the sweep stops them, at a checkpoint
     return Client(cluster), cluster

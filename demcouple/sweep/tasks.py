@@ -24,7 +24,7 @@ else:  # pragma: no cover - Python 3.10 only
     import tomli as tomllib
 
 __all__ = ["FINISHED_REASONS", "EVENT_TOPIC", "point_state", "finished", "prepare_bed", "run_point",
-           "request_stop", "scene_from_toml", "one_line"]
+           "request_stop", "stop_running_point", "point_running", "scene_from_toml", "one_line"]
 
 # summary.json stop_reason of a run that is finished ("duration" only once t_end reaches the scene's duration)
 FINISHED_REASONS = ("duration", "target_rel_error", "max_wall_time")
@@ -32,6 +32,10 @@ EVENT_TOPIC = "demcouple-sweep"  # Dask event topic of the "a point started on a
 CHECKPOINTS = ("checkpoint.npz", "checkpoint.prev.npz")
 
 _current_stop = None  # (sweep token, StopRequest) of the point this worker process runs now (request_stop)
+_stop_sources: set[str] = set()  # who asked that point to stop: "sweep" (request_stop), "worker" (its SIGTERM)
+_worker_ending = False  # this worker process got the signal that ends it (stop_running_point): it starts no point
+LOCAL_WORKER_ENV = "DEMCOUPLE_SWEEP_LOCAL_WORKER"  # "1" in the local cluster's workers (engine._start_cluster)
+SWEEP_STOP_WAIT = 5.0  # [s] a point the worker's SIGTERM stopped waits this long for the sweep's own request
 
 
 def one_line(exc: BaseException) -> str:
@@ -159,6 +163,8 @@ def run_point(name: str, run_dir: str, scene_toml: str, bed: dict | None = None,
     None), wall_s (this task's wall time [s]), worker.
     """
     global _current_stop
+    if _worker_ending:  # a task that reached a worker on its way out: to another one
+        raise _reschedule()
     t0 = time.monotonic()
     run_dir = Path(run_dir)
     record: dict[str, Any] = {"point": name, "status": "failed", "reason": "", "action": "", "summary": None,
@@ -191,12 +197,17 @@ def run_point(name: str, run_dir: str, scene_toml: str, bed: dict | None = None,
             return record
         if state != "done":
             stop = demcouple.StopRequest()
+            _stop_sources.clear()
             _current_stop = (token, stop)
+            if _worker_ending:  # its signal came after the check above: the point must not start here
+                raise _WorkerEnding()
             resume = state == "resume"
             demcouple.run(scene, run_dir, resume=resume, progress=False, force=True, stop=stop,
                           from_run=None if resume else from_run)
         record["status"] = "done"
     except Exception as exc:
+        if isinstance(exc, _WorkerEnding) or (type(exc).__name__ == "RunInterrupted" and _only_the_worker_asked()):
+            raise _reschedule() from None  # to another worker, which resumes it from the checkpoint just written
         if type(exc).__name__ == "RunInterrupted":
             record["status"] = "interrupted"
             record["reason"] = f"{one_line(exc)}; run the sweep again to resume it"
@@ -217,5 +228,50 @@ def request_stop(reason: str = "SIGINT", token: str = "") -> bool:
     current = _current_stop
     if current is None or current[0] != token:
         return False
+    _stop_sources.add("sweep")
     current[1].request(reason)
     return True
+
+
+def stop_running_point(reason: str = "SIGTERM") -> bool:
+    """Ask the point this worker process runs, of whatever sweep, to stop at its next step with a checkpoint: the
+    worker itself is going away (``worker_setup``: SIGTERM). False when no point runs here.
+
+    Unless the sweep asks too (a signal to the whole process group reaches both; ``SWEEP_STOP_WAIT``), the point
+    then goes back to the scheduler (``distributed.Reschedule``), which gives it to another worker: a worker
+    ended by its batch job costs the sweep nothing, and the sweep goes on."""
+    global _worker_ending
+    _worker_ending = True
+    current = _current_stop
+    if current is None:
+        return False
+    _stop_sources.add("worker")
+    current[1].request(reason)
+    return True
+
+
+class _WorkerEnding(Exception):
+    """The worker process got its ending signal before this point's run began."""
+
+
+def _reschedule():
+    """``distributed.Reschedule``: the scheduler gives the task to another worker (imported here: the workers
+    have Dask, this module's other users need not)."""
+    from distributed import Reschedule
+
+    return Reschedule()
+
+
+def _only_the_worker_asked() -> bool:
+    """Whether the point stopped because its worker is ending while the sweep goes on (``stop_running_point``)."""
+    if "worker" not in _stop_sources:
+        return False
+    deadline = time.monotonic() + SWEEP_STOP_WAIT
+    while "sweep" not in _stop_sources and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return "sweep" not in _stop_sources
+
+
+def point_running() -> bool:
+    """Whether this worker process is running a point now (its ``run_point`` has not returned)."""
+    return _current_stop is not None

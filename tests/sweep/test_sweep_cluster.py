@@ -1,6 +1,8 @@
-"""A real Dask cluster on loopback: a ``dask scheduler`` process and two ``dask worker --nthreads 1`` processes
-started (and stopped) by the test. Three tiny points run and a second invocation skips them; a worker killed
-(SIGKILL) mid-point has that point resumed from its checkpoint on the other worker, once in sweep.csv."""
+"""A real Dask cluster on loopback: a ``dask scheduler`` process and two ``dask worker --nthreads 1 --preload
+demcouple.sweep.worker_setup`` processes started (and stopped) by the test, as docs/sweeps.md tells a cluster user
+to start them. Three tiny points run and a second invocation skips them; a worker killed (SIGKILL) mid-point has
+that point resumed from its checkpoint on the other worker, once in sweep.csv; a worker ended by SIGTERM (a batch
+job at its wall time) first stops its point at a checkpoint, which the other worker resumes."""
 from __future__ import annotations
 
 import json
@@ -44,7 +46,8 @@ def loopback_cluster(tmp_path):
             time.sleep(0.2)
         address = json.loads(info.read_text())["address"]
         workers = [subprocess.Popen([sys.executable, "-m", "dask", "worker", address, "--nthreads", "1",
-                                     "--no-nanny", "--no-dashboard", "--host", "127.0.0.1", "--name", f"w{i}"],
+                                     "--no-nanny", "--no-dashboard", "--host", "127.0.0.1", "--name", f"w{i}",
+                                     "--preload", "demcouple.sweep.worker_setup"],
                                     cwd=ROOT, stdout=logs, stderr=subprocess.STDOUT) for i in range(2)]
         procs += workers
         with Client(address, timeout="60s") as client:
@@ -117,3 +120,49 @@ def test_a_worker_killed_mid_point_has_its_point_resumed_once(tmp_path, write_sw
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["stop_reason"] == "duration" and summary["t_end"] >= duration * (1 - 1e-9)
     assert "resuming from checkpoint" in (folder / "run.log").read_text()
+
+
+@pytest.mark.slow
+def test_a_worker_ended_by_sigterm_checkpoints_its_point_for_the_other_worker(tmp_path, write_sweep,
+                                                                              loopback_cluster):
+    """No periodic checkpoint (run.checkpoint_interval far above the run): the only checkpoint the other worker
+    can resume from is the one written when SIGTERM arrived, at t > 0; the sweep goes on and finishes."""
+    import re
+
+    address, workers = loopback_cluster
+    pids = {w.pid for w in workers}
+    duration = 40.0
+    path = write_sweep(grid={"physics.Theta": [0.1, 0.2, 0.3]},
+                       set={"run.duration": duration, "run.checkpoint_interval": 1e6})
+    out = tmp_path / "sweep"
+    sweep = subprocess.Popen([sys.executable, "-m", "demcouple", "sweep", str(path), "--out", str(out),
+                              "--scheduler", address, "--no-analysis"], cwd=ROOT, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+    ended = None
+    try:
+        deadline = time.monotonic() + 400
+        while ended is None and time.monotonic() < deadline and sweep.poll() is None:
+            for marker in (out / ".running").glob("*.json") if (out / ".running").exists() else ():
+                try:
+                    info = json.loads(marker.read_text())
+                except (OSError, ValueError):
+                    continue
+                folder = out / "points" / info["point"]
+                if info["pid"] in pids and (folder / "run.h5").exists() and not (folder / "summary.json").exists():
+                    os.kill(info["pid"], signal.SIGTERM)  # one of the two workers this test started
+                    ended = info["point"]
+                    break
+            time.sleep(0.05)
+        assert ended is not None, "no point was seen running"
+        stdout, stderr = sweep.communicate(timeout=600)
+    finally:
+        if sweep.poll() is None:
+            sweep.kill()
+            sweep.wait()
+    assert sweep.returncode == 0, (stdout, stderr)
+    rows = read_csv(out / "sweep.csv")
+    assert sorted(row["point"] for row in rows) == ["Theta=0.1", "Theta=0.2", "Theta=0.3"]  # none lost or twice
+    assert all(row["status"] == "done" and row["stop_reason"] == "duration" for row in rows)
+    log = (out / "points" / ended / "run.log").read_text()
+    resumed = re.findall(r"resuming from checkpoint.npz at t = ([0-9.eE+-]+)", log)
+    assert len(resumed) == 1 and 0 < float(resumed[0]) < duration, log

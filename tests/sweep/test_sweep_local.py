@@ -67,9 +67,13 @@ def test_a_failing_point_is_reported_and_the_others_finish(tmp_path, write_sweep
 
 
 @pytest.mark.slow
-def test_ctrl_c_stops_the_running_points_at_a_checkpoint(tmp_path, write_sweep):
+@pytest.mark.parametrize("signame, status", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_a_signal_to_the_group_stops_the_running_points_at_a_checkpoint(tmp_path, write_sweep, signame, status):
     """SIGINT to the whole process group (what Ctrl-C in a terminal does): the workers ignore it, the sweep asks
-    the running points to stop with a checkpoint, writes sweep.csv and exits 130; the points then resume."""
+    the running points to stop with a checkpoint, writes sweep.csv and exits 130; the points then resume.
+    SIGTERM to the group (a batch system ending the job, ``kill -TERM -- -PGID``): the sweep does the same and
+    exits 143, and the workers, which get it too, stop their point at a checkpoint before they end
+    (sweep/worker_setup.py) instead of dying with it."""
     import os
     import signal
     import subprocess
@@ -94,20 +98,20 @@ def test_ctrl_c_stops_the_running_points_at_a_checkpoint(tmp_path, write_sweep):
             time.sleep(0.5)
         time.sleep(3.0)
         assert sweep.poll() is None, sweep.communicate()
-        os.killpg(sweep.pid, signal.SIGINT)  # the group of the sweep this test started, its workers inside
+        os.killpg(sweep.pid, getattr(signal, signame))  # the group of the sweep this test started, its workers inside
         stdout, stderr = sweep.communicate(timeout=200)
     finally:
         if sweep.poll() is None:
             os.killpg(sweep.pid, signal.SIGKILL)
             sweep.wait()
-    assert sweep.returncode == 130, (stdout, stderr)
+    assert sweep.returncode == status, (stdout, stderr)
     rows = read_csv(out / "sweep.csv")
     assert len(rows) == 2 and all(row["status"] == "interrupted" for row in rows), rows
     for point in load_sweep(path).points:
         folder = out / "points" / point.name
         if point.name in {row["point"] for row in rows}:
             summary = json.loads((folder / "summary.json").read_text())
-            assert summary["stop_reason"] == "SIGINT" and 0 < summary["t_end"] < 200
+            assert summary["stop_reason"] == signame and 0 < summary["t_end"] < 200
             assert point_state(folder, point.scene)[0] == "resume"
         else:
             assert not (folder / "run.h5").exists()  # the waiting point never started
