@@ -239,8 +239,9 @@ def _numerics_report(scene, measured: dict | None = None) -> list[str]:
         cost, source = measured["cpu_s_per_particle_step"], measured["source"]
         what = "wall s per particle-step, measured now"
     else:
-        cost, source = presets.STORED_COST["cpu_s_per_particle_step"], presets.STORED_COST["source"]
-        what = "CPU s per coupled particle-step, stored"
+        stored = presets.STORED_COST[presets.regime(scene.physics.s)]
+        cost, source = stored["cpu_s_per_particle_step"], stored["source"]
+        what = f"s per coupled particle-step, stored for {presets.regime(scene.physics.s)} scenes"
     lines.append(f"projected wall time: {steps * cost / 60:.3g} min on one core = {steps:.3g} particle-steps "
                  f"({scene.domain.n_particles_resolved} grains x {scene.run.duration:g} / dt {scene.dt:.4g}) x "
                  f"{cost:.3g} {what}: {source}" + ("" if measured else "; 'check --measure T' times this scene"))

@@ -49,14 +49,27 @@ REGIME_S_SPLIT = 10.0  # s < 10: fluvial, s >= 10: aeolian (the trade's two cond
 PRESETS_JSON = Path(__file__).resolve().parents[2] / "docs" / "results" / "trade" / "presets.json"
 NOT_MEASURED = "not measured yet (docs/results/trade/, issue 13 item 3)"
 
-# Cost of one coupled particle-step [CPU s] on one core, from a stored measurement (benchmarks/README.md,
-# benchmarks/paper_point_cost.py): the fluvial example at 1181 d (10038 grains, Theta 0.2, dt 1.1246e-3,
-# balanced numerics), 9.39 CPU s per time unit on a loaded 2-core machine -> 9.39 * 1.1246e-3 / 10038.
+# Cost of one coupled particle-step [s] on one core, per regime (``regime``), from stored measurements:
+# fluvial: the fluvial example at 1181 d (10038 grains, Theta 0.2, dt 1.1246e-3, balanced numerics), 9.39 CPU s
+# per time unit on a loaded 2-core machine (benchmarks/README.md, benchmarks/paper_point_cost.py) -> 9.39 *
+# 1.1246e-3 / 10038. aeolian: the aeolian trade's baseline (the example at Theta 0.1, 100 d, 850 grains, dt
+# 8.555e-5, balanced numerics; docs/results/trade/archive/aeolian/seed={1,2}/summary.json), 213.8 and 223.2 wall s
+# per 100 time units -> 218.5 / (100 / 8.555e-5 * 850): 4.8x cheaper per particle-step than fluvial, as its
+# grains move less per step (13x smaller dt) and the neighbour lists are rebuilt less often.
 STORED_COST = {
-    "cpu_s_per_particle_step": 9.39 * 1.1246022721996777e-3 / 10038,
-    "source": "benchmarks/paper_point_cost.py --examples fluvial --length 1181 --spin-up 10 --measure 3 "
-              "(2026-12-17, benchmarks/README.md: 9.39 CPU s per time unit, 10038 grains, dt 1.125e-3, "
-              "balanced numerics, one core of a loaded 2-core machine)",
+    "fluvial": {
+        "cpu_s_per_particle_step": 9.39 * 1.1246022721996777e-3 / 10038,
+        "source": "benchmarks/paper_point_cost.py --examples fluvial --length 1181 --spin-up 10 --measure 3 "
+                  "(2026-12-17, benchmarks/README.md: 9.39 CPU s per time unit, 10038 grains, dt 1.125e-3, "
+                  "balanced numerics, one core of a loaded 2-core machine)",
+    },
+    "aeolian": {
+        "cpu_s_per_particle_step": 0.5 * (213.80715577299998 + 223.17521103900003) / 100.00102378184144
+                                   * 8.555139343129561e-05 / 850,
+        "source": "the aeolian trade baseline, benchmarks/trade.py --regimes aeolian (2026-12-24, "
+                  "docs/results/trade/archive/aeolian/seed=1,2/summary.json: 218.5 wall s per 100 time units, 850 "
+                  "grains, dt 8.555e-5, balanced numerics, one core of a loaded 2-core machine)",
+    },
 }
 
 

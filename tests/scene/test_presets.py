@@ -121,9 +121,26 @@ def test_check_prints_the_preset_its_knobs_the_error_and_the_projected_wall_time
     scene = load_scene(FLUVIAL, _preset("fast") + ["fluid.coupling_interval=50"])
     steps = scene.domain.n_particles_resolved * scene.run.duration / scene.dt
     assert m and float(m.group(2)) == pytest.approx(steps, rel=1e-2)
-    assert float(m.group(1)) == pytest.approx(steps * presets.STORED_COST["cpu_s_per_particle_step"] / 60, rel=1e-2)
+    assert float(m.group(1)) == pytest.approx(steps * presets.STORED_COST["fluvial"]["cpu_s_per_particle_step"] / 60,
+                                              rel=1e-2)
     assert "requirements:" in out and "onthefly_profiles on (run.profile_every = 100" in out
     assert scene_from_dict(tomllib.loads(out)) == scene  # the report is TOML comments: still a loadable scene
+
+
+def test_check_projects_an_aeolian_scene_at_the_aeolian_cost():
+    """Per particle-step, saltation costs ~5x less than bedload (a 13x smaller dt, fewer neighbour-list rebuilds):
+    an aeolian scene is projected with the aeolian trade's measured cost, not the fluvial one."""
+    aeolian = ROOT / "examples" / "aeolian.toml"
+    r = subprocess.run([sys.executable, "-m", "demcouple", "check", str(aeolian)], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    m = re.search(r"projected wall time: (\S+) min on one core = (\S+) particle-steps", r.stdout)
+    scene = load_scene(aeolian)
+    steps = scene.domain.n_particles_resolved * scene.run.duration / scene.dt
+    assert presets.regime(scene.physics.s) == "aeolian"
+    assert m and float(m.group(1)) == pytest.approx(
+        steps * presets.STORED_COST["aeolian"]["cpu_s_per_particle_step"] / 60, rel=1e-2)
+    assert "stored for aeolian scenes" in r.stdout
 
 
 @pytest.mark.parametrize("name", list(DOCUMENTED))
