@@ -700,6 +700,14 @@ def model_variants_figure(rows: Sequence[dict], variant_rows: Sequence[dict], fi
     return _save(plt, fig, path)
 
 
+def _drift_at_fixed_z_r(row: Mapping) -> bool:
+    """Whether a runs.csv row's drift_M holds z_r fixed (``run_numbers.DRIFT_M_RULE``); a row without a finite
+    drift_M has nothing to mark."""
+    from .run_numbers import DRIFT_M_RULE
+
+    return row.get("drift_M_rule") == DRIFT_M_RULE or not math.isfinite(row.get("drift_M") or math.nan)
+
+
 def report(fit: dict, rows: Sequence[dict], table: Sequence[dict], summary: Mapping[str, Mapping],
            thresholds: Mapping[str, tuple], source: str, status: str = "", sections: Sequence[str] = ()) -> str:
     """report.md: the global and per-group numbers against the paper, the per-run table (with the drift between
@@ -731,16 +739,23 @@ def report(fit: dict, rows: Sequence[dict], table: Sequence[dict], summary: Mapp
         lines += ["", "Groups not fitted (fewer than 3 runs): " + "; ".join(fit["skipped_groups"]) + "."]
     lines += ["", "## Per run", "",
               "Window: t ≥ steady_from (summary.json). Drift: (second half − first half)/mean of the window, "
-              "± its error; ok = within 2σ for both Q* and M*. μ(z_r) = −P_zx/P_zz at z_r, the bed friction the "
-              "fitted μ_b stands for (postprocess.bed_friction; – where the run has no on-the-fly stress rows).", "",
-              "| group | Θ | steady | window | Q* | M* | v̄x* | z_r [d] | drift Q* | drift M* | ok | μ(z_r) |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "± its error; drift M*: the load above the window's z_r, held fixed in both halves; ok = within 2σ "
+              "for both Q* and M*. Δz_r: z_r of the second half − z_r of the first, each half with its own z_r "
+              "(the estimator's scatter, not a drift of the load). †: a row written before z_r was held fixed "
+              "(its run folder is not on the machine that wrote this table): its drift M* is at each half's own "
+              "z_r, so it includes that scatter (postprocess/run_numbers.py). μ(z_r) = −P_zx/P_zz at z_r, the bed "
+              "friction the fitted μ_b stands for (postprocess.bed_friction; – where the run has no on-the-fly "
+              "stress rows).", "",
+              "| group | Θ | steady | window | Q* | M* | v̄x* | z_r [d] | drift Q* | drift M* | Δz_r [d] | ok | μ(z_r) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     pm = lambda r, k: f"{r[k]:.4g} ± {r[k + '_err']:.2g}" if math.isfinite(r.get(k, math.nan)) else "–"  # noqa
     dr = lambda r, k: (f"{r[k]:+.1%} ± {r[k + '_sigma']:.1%}" if math.isfinite(r.get(k, math.nan)) else "–")  # noqa
+    dz = lambda r: f"{r['drift_z_r']:+.3f}" if math.isfinite(r.get("drift_z_r") or math.nan) else "–"  # noqa
     for r in sorted(rows, key=lambda r: (r["group"], r["Theta"])):
         lines.append(f"| {r['group']} | {r['Theta']:g} | {r['steady']} | {r['t_window']:.0f} | {pm(r, 'Q_star')} | "
                      f"{pm(r, 'M_star')} | {pm(r, 'vx_star')} | {r['z_r']:.3g} | {dr(r, 'drift_Q')} | "
-                     f"{dr(r, 'drift_M')} | {r['drift_ok']} | {pm(r, 'mu_zr') if 'mu_zr_err' in r else '–'} |")
+                     f"{dr(r, 'drift_M')}{'' if _drift_at_fixed_z_r(r) else ' †'} | {dz(r)} | {r['drift_ok']} | "
+                     f"{pm(r, 'mu_zr') if 'mu_zr_err' in r else '–'} |")
     lines += ["", "## Against measurements (no fitted constant)", "",
               "rms of ln(Q*_predicted / Q*_measured) over the points where both are finite and positive "
               "(measurements.csv); *continuous*: Θ^α ≥ 2 Θ_t, where Eq. (4) is meant to hold.", "",

@@ -4,10 +4,15 @@ One row per run: the scene's (s, Ga, Θ, slope), summary.json's Q*, M*, v̄x*, z
 averaging window (t >= ``steady_from``, the summary's own), plus what the issue asks to report per run:
 
 * **drift between the halves of the window** (issue item 1): Q* from the time series and M* from the on-the-fly
-  profile rows (the z_r rule of summary.json, ``diagnostics.bed_surface.bed_surface_from_rows``), each averaged
-  over the first and the second half of the window. ``drift_Q`` = (x̄₂ − x̄₁)/x̄, ``drift_Q_sigma`` = its error
-  √(σ₁² + σ₂²)/x̄ (blocked errors of each half, ``steady_averages.mean_with_error``); ``drift_ok``: both
-  |drift| <= 2 sigma (the window is long enough);
+  profile rows, each averaged over the first and the second half of the window. ``drift_Q`` = (x̄₂ − x̄₁)/x̄,
+  ``drift_Q_sigma`` = its error √(σ₁² + σ₂²)/x̄ (blocked errors of each half, ``steady_averages.mean_with_error``);
+  ``drift_M`` the same for the load above the window's z_r, held fixed in both halves
+  (``diagnostics.bed_surface.window_load``; ``drift_M_rule`` = "fixed_z_r"); ``drift_ok``: both |drift| <= 2
+  sigma (the window is long enough). ``drift_z_r`` = z_r of the second half − z_r of the first [d], each half
+  with its own z_r (summary.json's rule, ``bed_surface_from_rows``): the z_r estimator's own scatter. Rows of
+  runs.csv written before 2026-12-24 (``drift_M_rule`` empty) took M* at each half's own z_r, which adds that
+  scatter to the drift: at high Θ a z_r that moves by 0.03–0.08 d between the halves moved M* by 2–8 % while
+  the load above a fixed height stayed within 1 % (docs/results/paper/README.md);
 * **M* under other reasonable z_r estimators** (issue item 2, carried as a systematic error in the fits):
   ``M_star@zr_w<W>`` = M* with z_r from the same rows and window but the local line fit of d<v_x>/dz over ±W d
   (``ZR_ESTIMATORS``; W = 0 is the raw centred difference), and ``z_r@zr_w<W>`` its z_r. The main estimator
@@ -25,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from demcouple.diagnostics.bed_surface import ZR_WINDOW, bed_surface_from_rows
+from demcouple.diagnostics.bed_surface import ZR_WINDOW, bed_surface_from_rows, window_load
 from demcouple.diagnostics.steady_averages import mean_with_error
 from demcouple.io.run_folder import open_run
 
@@ -34,6 +39,7 @@ from .bed_friction import bed_friction, fluid_shear_at_bed
 # half-widths [d] of the d<v_x>/dz line fit of the alternative z_r estimators (0: raw centred differences)
 ZR_ESTIMATORS = (0.0, 0.125, 0.25, 0.5)
 DRIFT_SIGMAS = 2.0  # |drift| within this many sigma: the window is long enough
+DRIFT_M_RULE = "fixed_z_r"  # drift_M_rule of a row whose drift_M holds z_r fixed (module docstring)
 
 
 def estimator_name(window: float) -> str:
@@ -76,10 +82,14 @@ def run_numbers(run_dir: str | Path, group: str = "", estimators: tuple[float, .
     rows = run.profile_rows
     mid = 0.5 * (t_from + t_end)
     if rows is not None:
+        full = bed_surface_from_rows(rows, t_from)
+        if full is not None:
+            (m1, e1, _), (m2, e2, _) = (window_load(rows, full.z_r, a, b) for a, b in ((t_from, mid), (mid, math.inf)))
+            row["drift_M"], row["drift_M_sigma"] = _drift(m1, e1, m2, e2, float(row["M_star"] or np.nan))
+            row["drift_M_rule"] = DRIFT_M_RULE
         halves = [bed_surface_from_rows(rows, a, b) for a, b in ((t_from, mid), (mid, math.inf))]
         if all(h is not None for h in halves):
-            row["drift_M"], row["drift_M_sigma"] = _drift(halves[0].M_star, halves[0].M_star_err, halves[1].M_star,
-                                                          halves[1].M_star_err, float(row["M_star"] or np.nan))
+            row["drift_z_r"] = halves[1].z_r - halves[0].z_r
         for w in estimators:
             name = estimator_name(w)
             surface = bed_surface_from_rows(rows, t_from, window=w)
@@ -94,6 +104,8 @@ def run_numbers(run_dir: str | Path, group: str = "", estimators: tuple[float, .
     row["Theta_f_zr"] = fluid_shear_at_bed(ph.Theta, friction, ph.slope_deg)
     row.setdefault("drift_M", float("nan"))
     row.setdefault("drift_M_sigma", float("nan"))
+    row.setdefault("drift_z_r", float("nan"))
+    row.setdefault("drift_M_rule", "")
     row["drift_ok"] = all(abs(row[k]) <= DRIFT_SIGMAS * row[k + "_sigma"]
                           for k in ("drift_Q", "drift_M") if math.isfinite(row[k]))
     return row

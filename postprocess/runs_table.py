@@ -24,13 +24,14 @@ RUN_COLUMNS = (
     "group", "sweep", "point", "s", "Ga", "alpha_deg", "Theta",
     "Q_star", "Q_star_err", "M_star", "M_star_err", "vx_star", "vx_star_err", "z_r",
     "steady", "t_from", "t_end", "t_window", "drift_Q", "drift_Q_sigma", "drift_M", "drift_M_sigma", "drift_ok",
+    "drift_z_r", "drift_M_rule",
     "n_particles", "length_d", "D_c_star", "D_c_star_err", "D_d_star", "D_d_star_err", "clean", "wall_seconds",
 )
 # the model choices a run made where the paper leaves one open (scene keys; older rows lack them: MODEL_DEFAULTS)
 MODEL_COLUMNS = ("tangential_law", "mixing_length_bed")
 MODEL_DEFAULTS = {"tangential_law": LATER_KEYS[("physics", "tangential_law")],
                   "mixing_length_bed": LATER_KEYS[("fluid", "mixing_length_bed")]}
-STRING_COLUMNS = frozenset({"group", "sweep", "point", *MODEL_COLUMNS})
+STRING_COLUMNS = frozenset({"group", "sweep", "point", "drift_M_rule", *MODEL_COLUMNS})
 BOOL_COLUMNS = frozenset({"steady", "drift_ok", "clean"})
 INT_COLUMNS = frozenset({"n_particles"})
 

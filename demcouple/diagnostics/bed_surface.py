@@ -186,7 +186,20 @@ def bed_surface_from_rows(rows: dict, t_from: float = -math.inf, t_to: float = m
     z_r = reference_height(*surface_boxes(rows["edges"], mean, float(t[-1] - t0[0]), decorrelation_time), window)
     if not math.isfinite(z_r):
         return None
-    load = load_above(rows["edges"], np.asarray(rows["phi"], float)[sel], z_r)
-    err = float(mean_with_error(load).std_error)
-    return BedSurface(z_r=z_r, M_star=float(w @ load / w.sum()), M_star_err=err, load=load, rows=sel,
+    m_star, err, load = window_load(rows, z_r, t_from, t_to)
+    return BedSurface(z_r=z_r, M_star=m_star, M_star_err=err, load=load, rows=sel,
                       t_from=float(t0[0]), t_to=float(t[-1]))
+
+
+def window_load(rows: dict, z_r: float, t_from: float = -math.inf, t_to: float = math.inf
+                ) -> tuple[float, float, np.ndarray]:
+    """M* above a given height ``z_r`` over the profile rows inside [t_from, t_to]: (the rows' mean weighted by
+    their sample counts, its standard error from ``steady_averages.mean_with_error`` of the rows, each row's
+    ``load_above``); (NaN, NaN, empty) without rows. ``bed_surface_from_rows`` applies it at the window's own
+    z_r; at a z_r held fixed it tells a load that changes from a z_r that moves (``postprocess.run_numbers``)."""
+    sel = rows_in_window(rows, t_from, t_to)
+    if sel.size == 0:
+        return math.nan, math.nan, np.zeros(0)
+    w = np.asarray(rows["n_samples"], float)[sel]
+    load = load_above(rows["edges"], np.asarray(rows["phi"], float)[sel], z_r)
+    return float(w @ load / w.sum()), float(mean_with_error(load).std_error), load

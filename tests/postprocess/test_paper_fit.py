@@ -230,7 +230,7 @@ def test_runs_csv_round_trip(tmp_path, rng):
         for k in header:
             if k in ("steady", "drift_ok", "clean"):
                 assert b[k] == r.get(k)
-            elif k in ("group", "sweep", "point"):
+            elif k in ("group", "sweep", "point", "drift_M_rule"):  # text columns
                 assert b[k] == r.get(k, "")
             elif r.get(k) is None or (isinstance(r[k], float) and math.isnan(r[k])):
                 assert isinstance(b[k], float) and math.isnan(b[k]), k

@@ -89,3 +89,33 @@ def test_convergence_plot_keeps_a_stray_short_window_maximum_off_the_scale(tmp_p
                                           ("samples", 50.0, 1, 2000, 9.2))]
     zc.plot(rows, tmp_path / "zr.png", title="synthetic")
     assert (tmp_path / "zr.png").stat().st_size > 5_000
+
+
+def test_the_load_drift_holds_z_r_fixed_and_the_z_r_scatter_is_its_own_column(tiny_run):
+    """drift_M is the change of the load above the window's z_r between the halves (window_load at that z_r);
+    drift_z_r the difference of the halves' own z_r, which moves M* without any change of the load."""
+    from demcouple.diagnostics.bed_surface import window_load
+
+    row = rn.run_numbers(tiny_run)
+    run = open_run(tiny_run)
+    rows, s = run.profile_rows, run.summary
+    t0, t1 = s["steady_from"], s["t_end"]
+    mid = 0.5 * (t0 + t1)
+    (m1, e1, _), (m2, e2, _) = (window_load(rows, s["z_r"], a, b) for a, b in ((t0, mid), (mid, math.inf)))
+    assert row["drift_M_rule"] == rn.DRIFT_M_RULE
+    assert row["drift_M"] == pytest.approx((m2 - m1) / s["M_star"], rel=1e-12)
+    assert row["drift_M_sigma"] == pytest.approx(math.hypot(e1, e2) / s["M_star"], rel=1e-12)
+    halves = [bed_surface_from_rows(rows, a, b) for a, b in ((t0, mid), (mid, math.inf))]
+    assert row["drift_z_r"] == halves[1].z_r - halves[0].z_r
+
+
+def test_window_load_at_the_windows_own_z_r_is_its_m_star(tiny_run):
+    from demcouple.diagnostics.bed_surface import window_load
+
+    run = open_run(tiny_run)
+    full = bed_surface_from_rows(run.profile_rows, run.summary["steady_from"])
+    m, err, load = window_load(run.profile_rows, full.z_r, run.summary["steady_from"])
+    assert (m, err) == (full.M_star, full.M_star_err) and np.array_equal(load, full.load)
+    lower, _, _ = window_load(run.profile_rows, full.z_r - 0.5, run.summary["steady_from"])
+    assert lower > m  # the load above a lower height is larger
+    assert all(math.isnan(v) for v in window_load(run.profile_rows, full.z_r, 1e9)[:2])  # no row in the window
