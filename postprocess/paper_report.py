@@ -741,7 +741,9 @@ def report(fit: dict, rows: Sequence[dict], table: Sequence[dict], summary: Mapp
               "Window: t ≥ steady_from (summary.json). Drift: (second half − first half)/mean of the window, "
               "± its error; drift M*: the load above the window's z_r, held fixed in both halves; ok = within 2σ "
               "for both Q* and M*. Δz_r: z_r of the second half − z_r of the first, each half with its own z_r "
-              "(the estimator's scatter, not a drift of the load). †: a row written before z_r was held fixed "
+              "(the estimator's scatter, not a drift of the load). z_r ± its jackknife error (10 blocks); M* ± its "
+              "block error (z_r fixed), in brackets its jackknife error with z_r re-estimated, which carries z_r's "
+              "scatter (postprocess/run_numbers.py). †: a row written before z_r was held fixed "
               "(its run folder is not on the machine that wrote this table): its drift M* is at each half's own "
               "z_r, so it includes that scatter (postprocess/run_numbers.py). μ(z_r) = −P_zx/P_zz at z_r, the bed "
               "friction the fitted μ_b stands for (postprocess.bed_friction; – where the run has no on-the-fly "
@@ -751,9 +753,12 @@ def report(fit: dict, rows: Sequence[dict], table: Sequence[dict], summary: Mapp
     pm = lambda r, k: f"{r[k]:.4g} ± {r[k + '_err']:.2g}" if math.isfinite(r.get(k, math.nan)) else "–"  # noqa
     dr = lambda r, k: (f"{r[k]:+.1%} ± {r[k + '_sigma']:.1%}" if math.isfinite(r.get(k, math.nan)) else "–")  # noqa
     dz = lambda r: f"{r['drift_z_r']:+.3f}" if math.isfinite(r.get("drift_z_r") or math.nan) else "–"  # noqa
+    ok = lambda r, k: math.isfinite(r.get(k) if r.get(k) is not None else math.nan)  # noqa
+    jk = lambda r: f" ({r['M_star_err_zr']:.2g})" if ok(r, "M_star_err_zr") else ""  # noqa
+    zr = lambda r: f"{r['z_r']:.3g} ± {r['z_r_err']:.2g}" if ok(r, "z_r_err") else f"{r['z_r']:.3g}"  # noqa
     for r in sorted(rows, key=lambda r: (r["group"], r["Theta"])):
         lines.append(f"| {r['group']} | {r['Theta']:g} | {r['steady']} | {r['t_window']:.0f} | {pm(r, 'Q_star')} | "
-                     f"{pm(r, 'M_star')} | {pm(r, 'vx_star')} | {r['z_r']:.3g} | {dr(r, 'drift_Q')} | "
+                     f"{pm(r, 'M_star')}{jk(r)} | {pm(r, 'vx_star')} | {zr(r)} | {dr(r, 'drift_Q')} | "
                      f"{dr(r, 'drift_M')}{'' if _drift_at_fixed_z_r(r) else ' †'} | {dz(r)} | {r['drift_ok']} | "
                      f"{pm(r, 'mu_zr') if 'mu_zr_err' in r else '–'} |")
     lines += ["", "## Against measurements (no fitted constant)", "",

@@ -13,6 +13,9 @@ averaging window (t >= ``steady_from``, the summary's own), plus what the issue 
   runs.csv written before 2026-12-24 (``drift_M_rule`` empty) took M* at each half's own z_r, which adds that
   scatter to the drift: at high Θ a z_r that moves by 0.03–0.08 d between the halves moved M* by 2–8 % while
   the load above a fixed height stayed within 1 % (docs/results/paper/README.md);
+* **the statistical error of z_r** (``diagnostics.bed_surface.z_r_jackknife``, a delete-one-block jackknife over
+  10 blocks of the window's rows): ``z_r_err`` [d], and ``M_star_err_zr``, the error of M* with z_r re-estimated
+  in each delete, which carries z_r's scatter that ``M_star_err`` (z_r held fixed) leaves out;
 * **M* under other reasonable z_r estimators** (issue item 2, carried as a systematic error in the fits):
   ``M_star@zr_w<W>`` = M* with z_r from the same rows and window but the local line fit of d<v_x>/dz over ±W d
   (``ZR_ESTIMATORS``; W = 0 is the raw centred difference), and ``z_r@zr_w<W>`` its z_r. The main estimator
@@ -30,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from demcouple.diagnostics.bed_surface import ZR_WINDOW, bed_surface_from_rows, window_load
+from demcouple.diagnostics.bed_surface import ZR_WINDOW, bed_surface_from_rows, window_load, z_r_jackknife
 from demcouple.diagnostics.steady_averages import mean_with_error
 from demcouple.io.run_folder import open_run
 
@@ -90,6 +93,7 @@ def run_numbers(run_dir: str | Path, group: str = "", estimators: tuple[float, .
         halves = [bed_surface_from_rows(rows, a, b) for a, b in ((t_from, mid), (mid, math.inf))]
         if all(h is not None for h in halves):
             row["drift_z_r"] = halves[1].z_r - halves[0].z_r
+        row["z_r_err"], row["M_star_err_zr"] = z_r_jackknife(rows, t_from)
         for w in estimators:
             name = estimator_name(w)
             surface = bed_surface_from_rows(rows, t_from, window=w)
@@ -106,6 +110,8 @@ def run_numbers(run_dir: str | Path, group: str = "", estimators: tuple[float, .
     row.setdefault("drift_M_sigma", float("nan"))
     row.setdefault("drift_z_r", float("nan"))
     row.setdefault("drift_M_rule", "")
+    row.setdefault("z_r_err", float("nan"))
+    row.setdefault("M_star_err_zr", float("nan"))
     row["drift_ok"] = all(abs(row[k]) <= DRIFT_SIGMAS * row[k + "_sigma"]
                           for k in ("drift_Q", "drift_M") if math.isfinite(row[k]))
     return row

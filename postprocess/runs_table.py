@@ -24,7 +24,7 @@ RUN_COLUMNS = (
     "group", "sweep", "point", "s", "Ga", "alpha_deg", "Theta",
     "Q_star", "Q_star_err", "M_star", "M_star_err", "vx_star", "vx_star_err", "z_r",
     "steady", "t_from", "t_end", "t_window", "drift_Q", "drift_Q_sigma", "drift_M", "drift_M_sigma", "drift_ok",
-    "drift_z_r", "drift_M_rule",
+    "drift_z_r", "drift_M_rule", "z_r_err", "M_star_err_zr",
     "n_particles", "length_d", "D_c_star", "D_c_star_err", "D_d_star", "D_d_star_err", "clean", "wall_seconds",
 )
 # the model choices a run made where the paper leaves one open (scene keys; older rows lack them: MODEL_DEFAULTS)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from demcouple.diagnostics.steady_averages import mean_with_error
+from demcouple.diagnostics.steady_averages import JACKKNIFE_BLOCKS, jackknife_error, mean_with_error
 
 ZR_WINDOW = 0.25  # [d] half-width of the local line fit that gives d<v_x>/dz for z_r
 PHI_DENSE = 0.1  # boxes with phi below this are rarefied and get merged (postprocess.profiles.BinningRule's default)
@@ -180,15 +180,49 @@ def bed_surface_from_rows(rows: dict, t_from: float = -math.inf, t_to: float = m
     sel = rows_in_window(rows, t_from, t_to)
     if sel.size < min_rows:
         return None
-    w = np.asarray(rows["n_samples"], float)[sel]
-    mean = {k: w @ np.asarray(rows[k], float)[sel] / w.sum() for k in ROW_FIELDS}
     t, t0 = np.asarray(rows["t"], float)[sel], np.asarray(rows["t_start"], float)[sel]
-    z_r = reference_height(*surface_boxes(rows["edges"], mean, float(t[-1] - t0[0]), decorrelation_time), window)
+    z_r = _reference_height_of(rows, sel, float(t[-1] - t0[0]), window, decorrelation_time)
     if not math.isfinite(z_r):
         return None
     m_star, err, load = window_load(rows, z_r, t_from, t_to)
     return BedSurface(z_r=z_r, M_star=m_star, M_star_err=err, load=load, rows=sel,
                       t_from=float(t0[0]), t_to=float(t[-1]))
+
+
+def _reference_height_of(rows: dict, sel: np.ndarray, span: float, window: float, decorrelation_time: float
+                         ) -> float:
+    """z_r of the rows ``sel`` (their sample-weighted mean profile over a window of length ``span``)."""
+    w = np.asarray(rows["n_samples"], float)[sel]
+    mean = {k: w @ np.asarray(rows[k], float)[sel] / w.sum() for k in ROW_FIELDS}
+    return reference_height(*surface_boxes(rows["edges"], mean, span, decorrelation_time), window)
+
+
+def z_r_jackknife(rows: dict, t_from: float = -math.inf, t_to: float = math.inf, window: float = ZR_WINDOW,
+                  n_blocks: int = JACKKNIFE_BLOCKS, decorrelation_time: float = DECORRELATION_TIME,
+                  min_rows: int = MIN_ROWS) -> tuple[float, float]:
+    """Statistical errors (σ_z_r [d], σ_M*) of ``bed_surface_from_rows`` over the same window: the delete-one-block
+    jackknife (``steady_averages.jackknife_error``, ``n_blocks`` contiguous blocks of rows) of z_r and of M* taken at
+    each delete's own z_r. The block error of M* (``BedSurface.M_star_err``) holds z_r fixed; σ_M* here also
+    carries the scatter of the argmax z_r, which where the load changes steeply with height (high Θ, dilute
+    saltation) is the larger part. A delete's window counts as (n − n_b)/n of the window's length for the
+    rarefied-box merge. (NaN, NaN) where the window has too few rows or a delete finds no z_r."""
+    sel = rows_in_window(rows, t_from, t_to)
+    if sel.size < max(min_rows, 2):
+        return math.nan, math.nan
+    t, t0 = np.asarray(rows["t"], float)[sel], np.asarray(rows["t_start"], float)[sel]
+    span = float(t[-1] - t0[0])
+    phi = np.asarray(rows["phi"], float)
+
+    def estimate(keep: np.ndarray):
+        kept = sel[keep]
+        z_r = _reference_height_of(rows, kept, span * kept.size / sel.size, window, decorrelation_time)
+        if not math.isfinite(z_r):
+            return (math.nan, math.nan)
+        w = np.asarray(rows["n_samples"], float)[kept]
+        return (z_r, float(w @ load_above(rows["edges"], phi[kept], z_r) / w.sum()))
+
+    err = jackknife_error(estimate, sel.size, n_blocks)
+    return (float(err[0]), float(err[1])) if err.ndim else (math.nan, math.nan)
 
 
 def window_load(rows: dict, z_r: float, t_from: float = -math.inf, t_to: float = math.inf

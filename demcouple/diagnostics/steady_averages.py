@@ -181,6 +181,32 @@ def mean_with_error(x) -> BlockAverage:
     return block_average(x)
 
 
+JACKKNIFE_BLOCKS = 10  # contiguous blocks of a window for the delete-one-block jackknife
+
+
+def jackknife_error(estimate, n: int, n_blocks: int = JACKKNIFE_BLOCKS) -> np.ndarray:
+    """Delete-one-block jackknife standard error of a statistic of ``n`` time-ordered samples (e.g. the argmax
+    z_r of a window's mean profile, which no block error covers). The samples are cut into ``n_blocks``
+    contiguous blocks of near-equal size; ``estimate(keep)`` (keep: a boolean mask of length n; a float or an
+    array of them) is evaluated without each block in turn, and σ² = (B − 1)/B Σ_b (θ_b − θ̄)² (Efron & Stein
+    1981), which for the mean of equal blocks is the standard error of the block means, std(ddof=1)/√B. Blocks
+    much longer than the correlation time make the deletes independent. NaN where fewer than 2 blocks fit or a
+    θ_b is not finite."""
+    n_blocks = min(int(n_blocks), int(n))
+    if n_blocks < 2:
+        return np.asarray(math.nan)
+    bounds = np.linspace(0, n, n_blocks + 1).round().astype(int)
+    thetas = []
+    for b in range(n_blocks):
+        keep = np.ones(n, dtype=bool)
+        keep[bounds[b]:bounds[b + 1]] = False
+        thetas.append(np.asarray(estimate(keep), dtype=np.float64))
+    thetas = np.array(thetas)
+    if not np.all(np.isfinite(thetas)):
+        return np.full(thetas.shape[1:], math.nan)
+    return np.sqrt((n_blocks - 1) / n_blocks * np.sum((thetas - thetas.mean(axis=0)) ** 2, axis=0))
+
+
 def _window_ok(t: np.ndarray, y: np.ndarray, min_samples: int, min_independent: float,
                slope_sigmas: float, halves_sigmas: float) -> bool:
     n = y.size

@@ -306,3 +306,18 @@ def test_simulation_reports_steady_without_flipping(make_scene, tmp_path):
     ba = mean_with_error(window)
     assert summary["Q_star_err"] == ba.std_error and summary["Q_star_err_converged"] is ba.converged
     assert summary["Q_star_n_effective"] == pytest.approx(window.size / ba.correlation_time)
+
+
+def test_the_jackknife_of_a_mean_is_the_standard_error_of_its_block_means():
+    """Closed form: for the mean of B equal blocks the delete-one-block jackknife variance is
+    (B − 1)/B Σ (θ_b − θ̄)² = var(block means, ddof=1)/B."""
+    from demcouple.diagnostics.steady_averages import jackknife_error
+
+    x = np.random.default_rng(7).normal(size=1000) + np.repeat(np.arange(10.0), 100)  # blocks differ in mean
+    err = jackknife_error(lambda keep: x[keep].mean(), x.size, 10)
+    block_means = x.reshape(10, 100).mean(axis=1)
+    assert float(err) == pytest.approx(block_means.std(ddof=1) / np.sqrt(10), rel=1e-12)
+    pair = jackknife_error(lambda keep: (x[keep].mean(), 2.0 * x[keep].mean()), x.size, 10)
+    assert pair.shape == (2,) and pair[1] == pytest.approx(2.0 * pair[0], rel=1e-12)
+    assert np.isnan(jackknife_error(lambda keep: x[keep].mean(), 1, 10))  # one sample: no blocks to delete
+    assert np.isnan(jackknife_error(lambda keep: np.nan, x.size, 10))

@@ -119,3 +119,22 @@ def test_window_load_at_the_windows_own_z_r_is_its_m_star(tiny_run):
     lower, _, _ = window_load(run.profile_rows, full.z_r - 0.5, run.summary["steady_from"])
     assert lower > m  # the load above a lower height is larger
     assert all(math.isnan(v) for v in window_load(run.profile_rows, full.z_r, 1e9)[:2])  # no row in the window
+
+
+def test_z_r_of_identical_rows_has_no_scatter_and_of_a_real_run_a_finite_one(tiny_run):
+    """Rows that are copies of one row: every delete gives the same z_r and M* (to rounding), so both jackknife
+    errors are 0.
+    The tiny run's rows: finite errors, and the row carries them."""
+    from demcouple.diagnostics.bed_surface import z_r_jackknife
+
+    run = open_run(tiny_run)
+    rows, s = run.profile_rows, run.summary
+    n = len(rows["t"])
+    per_row = lambda k, v: k not in ("t", "t_start") and np.ndim(v) >= 1 and np.shape(v)[0] == n  # noqa: E731
+    copies = {k: (np.repeat(np.asarray(v)[n // 2:n // 2 + 1], n, axis=0) if per_row(k, v) else v)
+              for k, v in rows.items()}
+    assert z_r_jackknife(copies, s["steady_from"]) == pytest.approx((0.0, 0.0), abs=1e-12)  # rounding only
+    z_err, m_err = z_r_jackknife(rows, s["steady_from"])
+    assert math.isfinite(z_err) and z_err >= 0 and math.isfinite(m_err) and m_err >= 0
+    row = rn.run_numbers(tiny_run)
+    assert (row["z_r_err"], row["M_star_err_zr"]) == (z_err, m_err)
