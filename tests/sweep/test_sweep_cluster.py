@@ -77,36 +77,36 @@ def test_three_points_run_then_a_second_invocation_skips_them(tmp_path, write_sw
     assert read_csv(out / "sweep.csv") == rows
 
 
-@pytest.mark.slow
-def test_a_worker_killed_mid_point_has_its_point_resumed_once(tmp_path, write_sweep, loopback_cluster):
-    address, workers = loopback_cluster
+def _signal_a_worker_mid_point(tmp_path, write_sweep, address, workers, sig, checkpoint_interval, ready):
+    """Run three 40-time-unit points on the loopback cluster, send ``sig`` to the worker running a point once
+    ``ready(folder)`` holds for its folder, and let the sweep finish. Returns (duration, the point's folder): the
+    sweep exited 0 with every point done once in sweep.csv."""
     pids = {w.pid for w in workers}
     # long enough that a fast, idle CPU cannot finish all three points between two polls (at 6 time units a
     # point took ~1 s there and the poll below missed every running one)
     duration = 40.0
     path = write_sweep(grid={"physics.Theta": [0.1, 0.2, 0.3]},
-                       set={"run.duration": duration, "run.checkpoint_interval": 0.5})
+                       set={"run.duration": duration, "run.checkpoint_interval": checkpoint_interval})
     out = tmp_path / "sweep"
     sweep = subprocess.Popen([sys.executable, "-m", "demcouple", "sweep", str(path), "--out", str(out),
                               "--scheduler", address, "--no-analysis"], cwd=ROOT, stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True)
-    killed = None
+    hit = None
     try:
         deadline = time.monotonic() + 400
-        while killed is None and time.monotonic() < deadline and sweep.poll() is None:
+        while hit is None and time.monotonic() < deadline and sweep.poll() is None:
             for marker in (out / ".running").glob("*.json") if (out / ".running").exists() else ():
                 try:
                     info = json.loads(marker.read_text())
                 except (OSError, ValueError):
                     continue
                 folder = out / "points" / info["point"]
-                if info["pid"] in pids and (folder / "checkpoint.npz").exists() and \
-                        not (folder / "summary.json").exists():
-                    os.kill(info["pid"], signal.SIGKILL)  # one of the two workers this test started
-                    killed = info["point"]
+                if info["pid"] in pids and ready(folder) and not (folder / "summary.json").exists():
+                    os.kill(info["pid"], sig)  # one of the two workers this test started
+                    hit = info["point"]
                     break
             time.sleep(0.05)
-        assert killed is not None, "no point was seen running with a checkpoint"
+        assert hit is not None, "no point was seen running (with what ready() asks)"
         stdout, stderr = sweep.communicate(timeout=600)
     finally:
         if sweep.poll() is None:
@@ -116,7 +116,13 @@ def test_a_worker_killed_mid_point_has_its_point_resumed_once(tmp_path, write_sw
     rows = read_csv(out / "sweep.csv")
     assert sorted(row["point"] for row in rows) == ["Theta=0.1", "Theta=0.2", "Theta=0.3"]  # none lost or twice
     assert all(row["status"] == "done" and row["stop_reason"] == "duration" for row in rows)
-    folder = out / "points" / killed
+    return duration, out / "points" / hit
+
+
+@pytest.mark.slow
+def test_a_worker_killed_mid_point_has_its_point_resumed_once(tmp_path, write_sweep, loopback_cluster):
+    duration, folder = _signal_a_worker_mid_point(tmp_path, write_sweep, *loopback_cluster, signal.SIGKILL, 0.5,
+                                                  lambda folder: (folder / "checkpoint.npz").exists())
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["stop_reason"] == "duration" and summary["t_end"] >= duration * (1 - 1e-9)
     assert "resuming from checkpoint" in (folder / "run.log").read_text()
@@ -129,40 +135,8 @@ def test_a_worker_ended_by_sigterm_checkpoints_its_point_for_the_other_worker(tm
     can resume from is the one written when SIGTERM arrived, at t > 0; the sweep goes on and finishes."""
     import re
 
-    address, workers = loopback_cluster
-    pids = {w.pid for w in workers}
-    duration = 40.0
-    path = write_sweep(grid={"physics.Theta": [0.1, 0.2, 0.3]},
-                       set={"run.duration": duration, "run.checkpoint_interval": 1e6})
-    out = tmp_path / "sweep"
-    sweep = subprocess.Popen([sys.executable, "-m", "demcouple", "sweep", str(path), "--out", str(out),
-                              "--scheduler", address, "--no-analysis"], cwd=ROOT, stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True)
-    ended = None
-    try:
-        deadline = time.monotonic() + 400
-        while ended is None and time.monotonic() < deadline and sweep.poll() is None:
-            for marker in (out / ".running").glob("*.json") if (out / ".running").exists() else ():
-                try:
-                    info = json.loads(marker.read_text())
-                except (OSError, ValueError):
-                    continue
-                folder = out / "points" / info["point"]
-                if info["pid"] in pids and (folder / "run.h5").exists() and not (folder / "summary.json").exists():
-                    os.kill(info["pid"], signal.SIGTERM)  # one of the two workers this test started
-                    ended = info["point"]
-                    break
-            time.sleep(0.05)
-        assert ended is not None, "no point was seen running"
-        stdout, stderr = sweep.communicate(timeout=600)
-    finally:
-        if sweep.poll() is None:
-            sweep.kill()
-            sweep.wait()
-    assert sweep.returncode == 0, (stdout, stderr)
-    rows = read_csv(out / "sweep.csv")
-    assert sorted(row["point"] for row in rows) == ["Theta=0.1", "Theta=0.2", "Theta=0.3"]  # none lost or twice
-    assert all(row["status"] == "done" and row["stop_reason"] == "duration" for row in rows)
-    log = (out / "points" / ended / "run.log").read_text()
+    duration, folder = _signal_a_worker_mid_point(tmp_path, write_sweep, *loopback_cluster, signal.SIGTERM, 1e6,
+                                                  lambda folder: (folder / "run.h5").exists())
+    log = (folder / "run.log").read_text()
     resumed = re.findall(r"resuming from checkpoint.npz at t = ([0-9.eE+-]+)", log)
     assert len(resumed) == 1 and 0 < float(resumed[0]) < duration, log
