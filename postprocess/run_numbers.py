@@ -57,6 +57,11 @@ def _half_means(t: np.ndarray, x: np.ndarray, t_from: float, t_to: float) -> tup
     return float(first.mean), float(first.std_error), float(second.mean), float(second.std_error)
 
 
+def _number(value) -> float:
+    """A summary.json number (null: NaN)."""
+    return float("nan") if value is None else float(value)
+
+
 def _drift(m1: float, e1: float, m2: float, e2: float, mean: float) -> tuple[float, float]:
     if not (math.isfinite(mean) and mean != 0.0):
         return float("nan"), float("nan")
@@ -93,7 +98,10 @@ def run_numbers(run_dir: str | Path, group: str = "", estimators: tuple[float, .
         halves = [bed_surface_from_rows(rows, a, b) for a, b in ((t_from, mid), (mid, math.inf))]
         if all(h is not None for h in halves):
             row["drift_z_r"] = halves[1].z_r - halves[0].z_r
-        row["z_r_err"], row["M_star_err_zr"] = z_r_jackknife(rows, t_from)
+        if "z_r_err" in s:  # summary.json has them since 2026-12-24 (run_summary: the same function, rows, window)
+            row["z_r_err"], row["M_star_err_zr"] = (_number(s.get(k)) for k in ("z_r_err", "M_star_err_zr"))
+        else:
+            row["z_r_err"], row["M_star_err_zr"] = z_r_jackknife(rows, t_from)
         for w in estimators:
             name = estimator_name(w)
             surface = bed_surface_from_rows(rows, t_from, window=w)

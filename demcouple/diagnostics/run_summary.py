@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from demcouple.diagnostics.bed_surface import ROW_FIELDS, bed_surface_from_rows  # noqa: F401 (ROW_FIELDS: callers)
+from demcouple.diagnostics.bed_surface import ROW_FIELDS, bed_surface_from_rows, z_r_jackknife  # noqa: F401 (ROW_FIELDS: callers)
 from demcouple.diagnostics.energy_balance import energy_balance_residual
 from demcouple.diagnostics.steady_averages import detect_steady_state, hold_steady_state, mean_with_error
 
@@ -92,6 +92,8 @@ def bed_surface_from_profiles(out: dict, rows: dict | None, t_from: float) -> No
     out["M_star_provisional"], out["M_star_provisional_err"] = out["M_star"], out["M_star_err"]
     out["M_star"], out["M_star_err"] = surface.M_star, surface.M_star_err
     out["z_r"] = z_r
+    # z_r's own statistical error, and M*'s with it (the block error above holds z_r fixed): bed_surface.py
+    out["z_r_err"], out["M_star_err_zr"] = z_r_jackknife(rows, t_from)
     out["bed_surface_criterion"] = ("z_r = height of the maximum of P_zz d<v_x>/dz (paper, supplement) of the "
                                     f"on-the-fly profiles over t >= {t_from:.4g}; M* = integral of phi above "
                                     "z_r; M_star_provisional: grains above the provisional z_bed (time series)")
@@ -121,7 +123,7 @@ def run_summary(scene, series: dict, rows: dict | None, steady: SteadyStateTrack
            "fluid_backend": scene.fluid.backend, "stop_reason": stop_reason,
            "bed_surface_criterion": "provisional: z_bed = highest fluid-cell top with phi >= 0.5 max(phi); "
                                     "M counts mobile grains whose centre is above z_bed",
-           "z_r": float("nan"),
+           "z_r": float("nan"), "z_r_err": float("nan"), "M_star_err_zr": float("nan"),
            "wall_seconds": facts["wall_seconds"], "dem_seconds": facts["dem_seconds"],
            "fluid_seconds": facts["fluid_seconds"], "coupling_seconds": facts["coupling_seconds"],
            "code_version": facts["code_version"],
@@ -160,6 +162,11 @@ def run_summary(scene, series: dict, rows: dict | None, steady: SteadyStateTrack
                           f"{t_end:.4g} are too few, or absent (run.profile_every / run.profile_interval "
                           "= 0), or show no maximum of P_zz d<v_x>/dz; M_star is the provisional "
                           "time-series rule (run longer)")
+        reasons["z_r_err"] = reasons["M_star_err_zr"] = "z_r not determined"
+    elif not (math.isfinite(out["z_r_err"]) and math.isfinite(out["M_star_err_zr"])):
+        reasons["z_r_err"] = reasons["M_star_err_zr"] = (
+            "the delete-one-block jackknife of z_r found no z_r in a window with one block of the profile rows "
+            "left out, or the window holds too few rows (run longer)")
     # paper Eq. (2): Q* cos(alpha)/2 = D^c* + D^d*, from every-step sums; the formula postprocess uses too
     out["energy_balance_residual"] = energy_balance_residual(out["Q_star"], out["D_c_star"], out["D_d_star"],
                                                              ph.slope_deg)

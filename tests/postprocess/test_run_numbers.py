@@ -137,4 +137,4 @@ def test_z_r_of_identical_rows_has_no_scatter_and_of_a_real_run_a_finite_one(tin
     z_err, m_err = z_r_jackknife(rows, s["steady_from"])
     assert math.isfinite(z_err) and z_err >= 0 and math.isfinite(m_err) and m_err >= 0
     row = rn.run_numbers(tiny_run)
-    assert (row["z_r_err"], row["M_star_err_zr"]) == (z_err, m_err)
+    assert (row["z_r_err"], row["M_star_err_zr"]) == (z_err, m_err) == (s["z_r_err"], s["M_star_err_zr"])
