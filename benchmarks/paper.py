@@ -6,6 +6,7 @@ fits, the comparison with measurements and the report, in docs/results/paper/.
     .venv/bin/python benchmarks/paper.py --out runs/paper --dry-run               # the points and their cost
     .venv/bin/python benchmarks/paper.py --out runs/paper --analyze-only          # runs.csv -> fit.json, report, figures
     .venv/bin/python benchmarks/paper.py --pilot                                  # tiny slabs: docs/results/paper/pilot
+    .venv/bin/python benchmarks/paper.py --out runs/paper --sweeps A B --side-by-side   # A and B at once
 
 Each sweep file ``docs/results/paper/sweeps/<name>.toml`` runs as an ordinary sweep (``demcouple/sweep/``,
 docs/sweeps.md) into OUT/<name>/ with ``--archive docs/results/paper/archive/<name>``: every finished point leaves
@@ -13,6 +14,10 @@ its summary.json and scene.resolved.toml there (a continuation series also the c
 so the campaign spans sessions and machines (commit that folder; the same command on a fresh clone restores the
 archived points and runs only the rest). Stop it with Ctrl-C (or SIGTERM to its process group) and start the
 same command again: finished points are skipped, interrupted ones resume from their checkpoints.
+
+The sweeps run one after another on all the workers, or with ``--side-by-side`` at the same time, each in a child
+process (``--run-only``) with one worker per independent series (``independent_series``, ``plan_launch``), so that
+sweeps that are one continuation series each do not leave cores idle.
 
 After the sweeps (and with ``--collect-only``) every point finished in OUT gets its row in
 ``docs/results/paper/runs.csv`` (``postprocess.run_numbers``: summary numbers, the drift between the halves of
@@ -229,6 +234,11 @@ def main(argv: list[str] | None = None) -> int:
                                                  "docs/results/paper, pilot: docs/results/paper/pilot)")
     ap.add_argument("--archive", type=Path, help="sweep archive, one folder per sweep under it (default "
                                                  "docs/results/paper/archive; the pilot archives nothing)")
+    ap.add_argument("--side-by-side", action="store_true",
+                    help="run the named sweeps at the same time, each in a process of its own with one local worker "
+                         "per independent series, as many as --workers (default: one per core) allow; then collect "
+                         "and analyze once (a sweep that is one continuation series keeps one core busy)")
+    ap.add_argument("--run-only", action="store_true", help=argparse.SUPPRESS)  # --side-by-side's child processes
     ap.add_argument("--dry-run", action="store_true", help="list the points and their cost, run nothing")
     ap.add_argument("--collect-only", action="store_true", help="only rebuild runs.csv from OUT, then analyze")
     ap.add_argument("--analyze-only", action="store_true", help="only the analysis of runs.csv")
@@ -256,7 +266,15 @@ def main(argv: list[str] | None = None) -> int:
     from demcouple.sweep import SweepError, load_sweep, run_sweep
 
     status = 0
-    if not (args.analyze_only or args.collect_only):
+    if args.side_by_side and not (args.analyze_only or args.collect_only or args.dry_run):
+        try:
+            sweeps = {name: load_sweep(path, (PILOT_SET + [f"run.duration={PILOT_DURATION.get(name, 3.0)}"]
+                                              if args.pilot else []) + args.overrides) for name, path in names.items()}
+        except SweepError as exc:
+            print(f"paper: {exc}", file=sys.stderr)
+            return 2
+        status = run_side_by_side({n: independent_series(sw) for n, sw in sweeps.items()}, args, out, results)
+    elif not (args.analyze_only or args.collect_only):
         for name, path in names.items():
             try:
                 pilot = PILOT_SET + [f"run.duration={PILOT_DURATION.get(name, 3.0)}"] if args.pilot else []
@@ -281,12 +299,97 @@ def main(argv: list[str] | None = None) -> int:
                 status = 3
         if args.dry_run:
             return status
+    if args.run_only:
+        return status
     if not args.analyze_only:
         collect(out, names, results)
     command = "python benchmarks/paper.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None
                                                                                  else sys.argv[1:]))
     status_line = PILOT_STATUS if args.pilot else ""
     analyze(results, source=f"{git_commit()}, {command}", status=status_line)
+    return status
+
+
+def independent_series(sweep) -> int:
+    """How many of a sweep's points could run at once: its continuation series (``[sweep] continue_along``), or
+    every point where there is none."""
+    return sum(1 for p in sweep.points if p.previous is None)
+
+
+def plan_launch(pending: list[tuple[str, int]], free: int, cores: int, running: int) -> tuple[str, int] | None:
+    """The next sweep of ``pending`` ((name, independent series), in order) to start and its workers, or None: the
+    first that fits the ``free`` cores gets as many workers as it has series; with nothing ``running`` the first
+    starts anyway, on min(its series, ``cores``)."""
+    for name, series in pending:
+        if series <= free:
+            return name, series
+    if running == 0 and pending:
+        return pending[0][0], max(1, min(pending[0][1], cores))
+    return None
+
+
+def run_side_by_side(series: dict[str, int], args, out: Path, results: Path, poll: float = 2.0) -> int:
+    """``--side-by-side``: each sweep in a child ``paper.py --run-only`` process with ``plan_launch``'s workers
+    (with ``--scheduler`` all at once, on that cluster's workers); returns the largest child exit status. A signal
+    (``demcouple.signals.Interrupted``) is passed on to the children, which stop their points at a checkpoint,
+    and raised again once they have ended."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    from demcouple.signals import Interrupted
+    from demcouple.sweep import default_workers
+    from demcouple.sweep.engine import STOP_GRACE
+
+    cores = args.workers or default_workers()
+    pending = list(series.items())
+    running: dict[str, tuple[subprocess.Popen, int]] = {}
+    status = 0
+
+    def command(name: str, workers: int) -> list[str]:
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--out", str(out), "--sweeps", name, "--run-only",
+               "--results", str(results)]
+        cmd += ["--scheduler", args.scheduler] if args.scheduler else ["--workers", str(workers)]
+        cmd += ["--pilot"] if args.pilot else []
+        cmd += ["--archive", str(args.archive)] if args.archive else []
+        for o in args.overrides:
+            cmd += ["--set", o]
+        return cmd
+
+    try:
+        while pending or running:
+            for name, (proc, _) in list(running.items()):
+                if proc.poll() is not None:
+                    status = max(status, proc.returncode)
+                    del running[name]
+            while pending:
+                free = cores - sum(k for _, k in running.values())
+                pick = (pending[0][0], 1) if args.scheduler else plan_launch(pending, free, cores, len(running))
+                if pick is None:
+                    break
+                pending = [p for p in pending if p[0] != pick[0]]
+                print(f"paper: {pick[0]}: started side by side on {pick[1]} worker(s) "
+                      f"({len(pending)} sweep(s) waiting)", flush=True)
+                # a session of its own: a signal reaches a child once, from here (a Ctrl-C in the terminal would
+                # reach it too, and a second signal makes a sweep leave without waiting for its checkpoints)
+                running[pick[0]] = (subprocess.Popen(command(*pick), start_new_session=True), pick[1])
+            time.sleep(poll)
+    except Interrupted as exc:
+        sig = getattr(signal, exc.reason, signal.SIGTERM)
+        for proc, _ in running.values():
+            if proc.poll() is None:
+                try:
+                    os.kill(proc.pid, sig)
+                except ProcessLookupError:
+                    pass
+        deadline = time.monotonic() + STOP_GRACE + 30.0
+        for proc, _ in running.values():
+            try:
+                proc.wait(timeout=max(1.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+        raise
     return status
 
 

@@ -98,7 +98,12 @@ def plot(table: list[dict], path, title: str = "") -> None:
     axes[0].set_ylim(lo, hi)
     axes[0].set_xlabel("averaging time [sqrt(d/g~)]")
     axes[1].set_xlabel("profile samples (rows thinned, full window)")
-    axes[1].set_xscale("log")
+    if any(r["n_samples"] > 0 for r in table if r["kind"] == "samples"):  # a window without rows has none
+        axes[1].set_xscale("log")
+    if not finite:
+        for ax in axes:
+            ax.text(0.5, 0.5, "z_r not determined\n(too few profile rows in the window)", ha="center",
+                    va="center", transform=ax.transAxes, fontsize=8)
     axes[0].set_ylabel("z_r [d]")
     axes[0].legend(fontsize=7)
     if title:

@@ -114,3 +114,77 @@ def test_collect_adds_finished_runs_and_keeps_rows_run_elsewhere(make_scene, tmp
     again = paper.collect(out, names, results, say=lambda *_: None)
     assert len(again) == 1 and again[0]["Q_star"] == stored[0]["Q_star"]
     assert (results / paper.RUNS_CSV).read_text() == text
+
+
+def test_side_by_side_gives_each_sweep_its_series_while_the_cores_last():
+    # one-series sweeps on 2 cores: two at once, the third waits; a wide sweep starts alone on all the cores
+    assert paper.plan_launch([("aeolian", 1), ("creyssels", 1), ("x", 1)], free=2, cores=2, running=0) == ("aeolian", 1)
+    assert paper.plan_launch([("creyssels", 1), ("x", 1)], free=1, cores=2, running=1) == ("creyssels", 1)
+    assert paper.plan_launch([("x", 1)], free=0, cores=2, running=2) is None
+    assert paper.plan_launch([("fluvial", 18), ("aeolian", 1)], free=2, cores=2, running=0) == ("aeolian", 1)
+    assert paper.plan_launch([("fluvial", 18)], free=2, cores=2, running=0) == ("fluvial", 2)
+    assert paper.plan_launch([("fluvial", 18)], free=1, cores=2, running=1) is None  # waits for the whole machine
+    assert paper.independent_series(load_sweep(paper.SWEEPS / "aeolian_s2000.toml")) == 1
+    assert paper.independent_series(load_sweep(paper.SWEEPS / "intermediate_s100_Ga10.toml")) == 2
+    assert paper.independent_series(load_sweep(paper.SWEEPS / "fluvial_s2.65.toml")) == 18
+
+
+@pytest.mark.slow
+def test_two_one_series_sweeps_run_side_by_side_then_one_analysis(tmp_path):
+    """The pilot of two one-series sweeps, side by side on one worker each (tiny slabs, 0.3 time units a point):
+    every point of both finishes, and the one collect at the end puts both in runs.csv."""
+    import subprocess
+
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "paper.py"), "--pilot", "--side-by-side", "--workers", "2",
+           "--sweeps", "aeolian_s2000", "measurements_creyssels2009", "--out", str(tmp_path / "runs"),
+           "--results", str(tmp_path / "results"), "--set", "run.duration=0.3", "--set",
+           f"run.bed_cache={tmp_path / 'beds'}"]
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1200)
+    assert r.returncode == 0, (r.stdout[-3000:], r.stderr[-3000:])
+    started = [line for line in r.stdout.splitlines() if "started side by side on 1 worker" in line]
+    assert len(started) == 2, r.stdout
+    rows = paper_fit.read_runs_csv(tmp_path / "results" / "runs.csv")
+    assert sorted({row["sweep"] for row in rows}) == ["aeolian_s2000", "measurements_creyssels2009"]
+    assert len(rows) == 12
+
+
+@pytest.mark.slow
+def test_sigterm_to_a_side_by_side_campaign_stops_every_child_at_a_checkpoint(tmp_path):
+    """SIGTERM to the parent alone (its children run in sessions of their own): it passes the signal on once,
+    each child's running point stops at a checkpoint, and the parent exits 143 after them."""
+    import json
+    import signal
+    import subprocess
+    import time
+
+    out = tmp_path / "runs"
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "paper.py"), "--pilot", "--side-by-side", "--workers", "2",
+           "--sweeps", "aeolian_s2000", "measurements_creyssels2009", "--out", str(out),
+           "--results", str(tmp_path / "results"), "--set", "run.duration=40", "--set",
+           f"run.bed_cache={tmp_path / 'beds'}"]
+    parent = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 600
+        running = []
+        while time.monotonic() < deadline and parent.poll() is None:
+            running = [m for name in ("aeolian_s2000", "measurements_creyssels2009")
+                       for m in ((out / name / ".running").glob("*.json") if (out / name / ".running").exists()
+                                 else ())]
+            if len(running) == 2 and all((m.parent.parent / "points" / m.stem / "run.h5").exists() for m in running):
+                break
+            time.sleep(0.2)
+        time.sleep(2.0)
+        assert parent.poll() is None and len(running) == 2, parent.communicate()
+        parent.send_signal(signal.SIGTERM)
+        stdout, stderr = parent.communicate(timeout=300)
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait()
+    assert parent.returncode == 143, (stdout[-2000:], stderr[-2000:])
+    assert "interrupted by SIGTERM" in stderr
+    for marker in running:
+        folder = marker.parent.parent / "points" / marker.stem
+        summary = json.loads((folder / "summary.json").read_text())
+        assert summary["stop_reason"] == "SIGTERM" and 0 < summary["t_end"] < 40
+        assert (folder / "checkpoint.npz").exists()

@@ -138,3 +138,11 @@ def test_z_r_of_identical_rows_has_no_scatter_and_of_a_real_run_a_finite_one(tin
     assert math.isfinite(z_err) and z_err >= 0 and math.isfinite(m_err) and m_err >= 0
     row = rn.run_numbers(tiny_run)
     assert (row["z_r_err"], row["M_star_err_zr"]) == (z_err, m_err) == (s["z_r_err"], s["M_star_err_zr"])
+
+
+def test_convergence_plot_of_a_window_without_rows_is_a_figure_that_says_so(tmp_path):
+    rows = [{"kind": kind, "estimator": "zr_w0.25", "window_d": 0.25, "t_span": 0.0, "stride": 1, "n_rows": 0,
+             "n_samples": 0, "z_r": float("nan"), "M_star": float("nan"), "M_star_err": float("nan")}
+            for kind in ("time", "samples")]
+    zc.plot(rows, tmp_path / "zr.png", title="no rows")  # a short run (a pilot): no z_r, no log axis to draw
+    assert (tmp_path / "zr.png").stat().st_size > 5_000
