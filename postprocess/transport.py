@@ -52,7 +52,8 @@ class TransportResult:
     its error are ``demcouple.diagnostics.bed_surface.bed_surface_from_rows`` of those rows (M* = int phi above z_r), the
     function summary.json's z_r and M* come from, so the two agree by construction on the same window, and
     every number at z_r (mu_b, P_zz_zr, tau_f_zr, z_c) uses that z_r; ``vx_star`` = Q*/M* with the errors
-    combined in quadrature; ``z_r_onthefly`` = that z_r (nan without rows). Else "snapshots": z_r from the
+    combined in quadrature; ``z_r_onthefly`` = that z_r (nan without rows); ``z_r_err``, ``M_star_err_zr`` its
+    jackknife errors (``bed_surface.z_r_jackknife``, as summary.json's; nan without rows). Else "snapshots": z_r from the
     snapshot profiles and M from the grains centred above it. ``z_r_snapshots``, ``M_star_snapshots``: always
     the snapshot rule (a check: the two rules estimate one z_r).
     """
@@ -99,6 +100,8 @@ class TransportResult:
     dissipation_split_source: str = "snapshots"
     D_c_star_split: float = float("nan")
     z_r_onthefly: float = float("nan")
+    z_r_err: float = float("nan")
+    M_star_err_zr: float = float("nan")
     z_r_snapshots: float = float("nan")
     M_star_snapshots: float = float("nan")
     bed_surface_source: str = "snapshots"
@@ -309,7 +312,7 @@ def analyze_run_split(run, start: int | None = None, stop: int | None = None, st
     item to ``scaling.fit_scaling`` and ``plots.fig2``."""
     import dataclasses
 
-    from demcouple.diagnostics.bed_surface import bed_surface_from_rows
+    from demcouple.diagnostics.bed_surface import bed_surface_from_rows, z_r_jackknife
 
     first = run.steady_start() if start is None else start
 
@@ -329,9 +332,10 @@ def analyze_run_split(run, start: int | None = None, stop: int | None = None, st
         vx_star = res.Q_star / m if m > 0 else float("nan")
         vx_err = (abs(vx_star) * math.hypot(res.Q_star_err / res.Q_star, m_err / m)
                   if m > 0 and res.Q_star != 0 else float("nan"))
+        z_r_err, m_err_zr = z_r_jackknife(rows, t_from, t_to, zr_window)
         res = dataclasses.replace(res, M=m, M_star=m, M_star_err=m_err, vx=vx_star * math.sqrt(run.s),
                                   vx_star=vx_star, vx_star_err=vx_err, bed_surface_source="profiles_onthefly",
-                                  z_r_onthefly=surface.z_r)
+                                  z_r_onthefly=surface.z_r, z_r_err=z_r_err, M_star_err_zr=m_err_zr)
 
     fl = run.fluid
     if {"t", "z", "tau_f"} <= set(fl) and run.n_snapshots > first and fl["t"].size:

@@ -67,6 +67,7 @@ def test_summary_M_star_and_z_r_are_those_of_analyze(tmp_path):
     tj = json.loads((tmp_path / "ana" / "run" / "transport.json").read_text())
     assert math.isfinite(summary["z_r"]) and tj["z_r"] == summary["z_r"]
     assert tj["M_star"] == summary["M_star"] and tj["M_star_err"] == summary["M_star_err"]
+    assert (tj["z_r_err"], tj["M_star_err_zr"]) == (summary["z_r_err"], summary["M_star_err_zr"])  # one jackknife
     assert tj["bed_surface_source"] == "profiles_onthefly"
     assert tj["z_r_onthefly"] == tj["z_r"] and math.isfinite(tj["z_r_snapshots"])
     assert "M_star_provisional" in summary
