@@ -236,8 +236,8 @@ def main(argv: list[str] | None = None) -> int:
                                                  "docs/results/paper/archive; the pilot archives nothing)")
     ap.add_argument("--side-by-side", action="store_true",
                     help="run the named sweeps at the same time, each in a process of its own with one local worker "
-                         "per independent series, as many as --workers (default: one per core) allow; then collect "
-                         "and analyze once (a sweep that is one continuation series keeps one core busy)")
+                         "per independent series, as long as free cores (--workers, default: one per core) last; "
+                         "then collect and analyze once (a sweep that is one continuation series keeps one core busy)")
     ap.add_argument("--run-only", action="store_true", help=argparse.SUPPRESS)  # --side-by-side's child processes
     ap.add_argument("--dry-run", action="store_true", help="list the points and their cost, run nothing")
     ap.add_argument("--collect-only", action="store_true", help="only rebuild runs.csv from OUT, then analyze")
@@ -316,16 +316,14 @@ def independent_series(sweep) -> int:
     return sum(1 for p in sweep.points if p.previous is None)
 
 
-def plan_launch(pending: list[tuple[str, int]], free: int, cores: int, running: int) -> tuple[str, int] | None:
-    """The next sweep of ``pending`` ((name, independent series), in order) to start and its workers, or None: the
-    first that fits the ``free`` cores gets as many workers as it has series; with nothing ``running`` the first
-    starts anyway, on min(its series, ``cores``)."""
-    for name, series in pending:
-        if series <= free:
-            return name, series
-    if running == 0 and pending:
-        return pending[0][0], max(1, min(pending[0][1], cores))
-    return None
+def plan_launch(pending: list[tuple[str, int]], free: int) -> tuple[str, int] | None:
+    """The next sweep to start and its workers, or None while no core is ``free``: the first of ``pending``
+    ((name, independent series), in order), on as many workers as it has series or as there are free cores
+    (greedy: a core never idles while a sweep waits)."""
+    if not pending or free < 1:
+        return None
+    name, series = pending[0]
+    return name, max(1, min(series, free))
 
 
 def run_side_by_side(series: dict[str, int], args, out: Path, results: Path, poll: float = 2.0) -> int:
@@ -365,7 +363,7 @@ def run_side_by_side(series: dict[str, int], args, out: Path, results: Path, pol
                     del running[name]
             while pending:
                 free = cores - sum(k for _, k in running.values())
-                pick = (pending[0][0], 1) if args.scheduler else plan_launch(pending, free, cores, len(running))
+                pick = (pending[0][0], 1) if args.scheduler else plan_launch(pending, free)
                 if pick is None:
                     break
                 pending = [p for p in pending if p[0] != pick[0]]

@@ -117,13 +117,13 @@ def test_collect_adds_finished_runs_and_keeps_rows_run_elsewhere(make_scene, tmp
 
 
 def test_side_by_side_gives_each_sweep_its_series_while_the_cores_last():
-    # one-series sweeps on 2 cores: two at once, the third waits; a wide sweep starts alone on all the cores
-    assert paper.plan_launch([("aeolian", 1), ("creyssels", 1), ("x", 1)], free=2, cores=2, running=0) == ("aeolian", 1)
-    assert paper.plan_launch([("creyssels", 1), ("x", 1)], free=1, cores=2, running=1) == ("creyssels", 1)
-    assert paper.plan_launch([("x", 1)], free=0, cores=2, running=2) is None
-    assert paper.plan_launch([("fluvial", 18), ("aeolian", 1)], free=2, cores=2, running=0) == ("aeolian", 1)
-    assert paper.plan_launch([("fluvial", 18)], free=2, cores=2, running=0) == ("fluvial", 2)
-    assert paper.plan_launch([("fluvial", 18)], free=1, cores=2, running=1) is None  # waits for the whole machine
+    # one-series sweeps on 2 cores: two at once, the third waits; a wide sweep takes the cores that are free
+    assert paper.plan_launch([("aeolian", 1), ("creyssels", 1), ("x", 1)], free=2) == ("aeolian", 1)
+    assert paper.plan_launch([("creyssels", 1), ("x", 1)], free=1) == ("creyssels", 1)
+    assert paper.plan_launch([("x", 1)], free=0) is None
+    assert paper.plan_launch([("fluvial", 18), ("aeolian", 1)], free=2) == ("fluvial", 2)
+    assert paper.plan_launch([("fluvial", 18)], free=1) == ("fluvial", 1)  # no core idles while a sweep waits
+    assert paper.plan_launch([], free=2) is None
     assert paper.independent_series(load_sweep(paper.SWEEPS / "aeolian_s2000.toml")) == 1
     assert paper.independent_series(load_sweep(paper.SWEEPS / "intermediate_s100_Ga10.toml")) == 2
     assert paper.independent_series(load_sweep(paper.SWEEPS / "fluvial_s2.65.toml")) == 18

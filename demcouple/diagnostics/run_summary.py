@@ -14,7 +14,8 @@ import math
 
 import numpy as np
 
-from demcouple.diagnostics.bed_surface import ROW_FIELDS, bed_surface_from_rows, z_r_jackknife  # noqa: F401 (ROW_FIELDS: callers)
+from demcouple.diagnostics.bed_surface import (ROW_FIELDS, bed_surface_from_rows,  # noqa: F401 (ROW_FIELDS: callers)
+                                              z_r_jackknife)
 from demcouple.diagnostics.energy_balance import energy_balance_residual
 from demcouple.diagnostics.steady_averages import detect_steady_state, hold_steady_state, mean_with_error
 
