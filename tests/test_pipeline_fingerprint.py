@@ -29,3 +29,15 @@ def test_default_fluvial_run_is_bit_identical_to_the_reference_commit(tmp_path, 
     make_run(tmp_path / "run", extra)
     diffs = compare(reference, fingerprint(tmp_path / "run"))
     assert not diffs, f"{len(diffs)} differences, first: " + "; ".join(diffs[:5])
+
+
+def test_only_the_listed_added_summary_keys_may_be_absent_from_a_reference():
+    from tests.reference.pipeline_fingerprint import ADDED_SUMMARY_KEYS
+
+    stored = {"h5": {"x": "1"}, "summary": {"M_star": 0.1}}
+    now = {"h5": {"x": "1"}, "summary": {"M_star": 0.1, **{k: None for k in ADDED_SUMMARY_KEYS}}}
+    assert compare(stored, now) == []
+    assert compare(stored, {**now, "summary": {**now["summary"], "new_number": 1.0}}) == \
+        ["summary:new_number: <absent> != 1.0"]
+    assert compare({**stored, "summary": {**stored["summary"], "z_r_err": 0.1}}, now) == \
+        ["summary:z_r_err: 0.1 != None"]  # once stored, it is compared like any other number

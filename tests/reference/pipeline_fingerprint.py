@@ -65,10 +65,22 @@ def fingerprint(run_dir: Path) -> dict:
     return {"h5": h5, "summary": numbers(summary)}
 
 
+# summary.json keys added after a stored fingerprint was made: new numbers, no existing one changed; a run may
+# write them where the reference has none (and only them: any other new or missing key is a difference)
+ADDED_SUMMARY_KEYS = {
+    "z_r_err": "2026-12-24, z_r's jackknife error (diagnostics/bed_surface.z_r_jackknife)",
+    "M_star_err_zr": "2026-12-24, M*'s jackknife error with z_r re-estimated",
+}
+
+
 def compare(a: dict, b: dict) -> list[str]:
+    """The differences of fingerprint ``b`` (a run now) from the stored ``a``, as lines; empty: bit-identical.
+    A key of ``ADDED_SUMMARY_KEYS`` that ``b`` has and ``a`` lacks is not a difference."""
     diffs = []
     for part in ("h5", "summary"):
         for key in sorted(set(a[part]) | set(b[part])):
+            if part == "summary" and key in ADDED_SUMMARY_KEYS and key not in a[part]:
+                continue
             if a[part].get(key, "<absent>") != b[part].get(key, "<absent>"):
                 diffs.append(f"{part}:{key}: {a[part].get(key, '<absent>')} != {b[part].get(key, '<absent>')}")
     return diffs
