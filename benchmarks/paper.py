@@ -56,6 +56,23 @@ PILOT_STATUS = ("**Pilot**: 20 d slabs run for a few time units, far from steady
 COST_RATE = 5e-7  # [s per particle-step] one core, the fluvial trade baseline (docs/results/trade/): --dry-run
 
 
+def measured_rate(folder: Path | None) -> tuple[float, str]:
+    """Wall seconds per particle-step on one core: the median over the finished points archived in ``folder``
+    (their summary.json: wall_seconds / (steps x n_particles)), else ``COST_RATE``; and where it comes from."""
+    rates = []
+    for path in sorted(folder.glob("*/summary.json")) if folder is not None and folder.is_dir() else []:
+        try:
+            s = json.loads(path.read_text())
+            rates.append(float(s["wall_seconds"]) / (float(s["steps"]) * float(s["n_particles"])))
+        except (OSError, ValueError, KeyError, TypeError, ZeroDivisionError):
+            continue
+    if not rates:
+        return COST_RATE, "the default rate"
+    import statistics
+
+    return float(statistics.median(rates)), f"the median of {len(rates)} archived points of this sweep"
+
+
 def git_commit() -> str:
     from trade import git_commit as commit  # the one "commit + dirty(demcouple/)" rule of the benchmarks
 
@@ -288,8 +305,13 @@ def main(argv: list[str] | None = None) -> int:
                     steps = p.scene.domain.n_particles_resolved * p.scene.run.duration / p.scene.dt
                     total += steps
                     print(f"  {name:>24} {p.name:<40} {steps:.3g} particle-steps")
+                rate, source = measured_rate(None if archive is None else archive.resolve() / name)
+                left = sum(p.scene.domain.n_particles_resolved * p.scene.run.duration / p.scene.dt
+                           for p in sweep.points
+                           if archive is None or not (archive.resolve() / name / p.name / "summary.json").exists())
                 print(f"paper: {name}: {len(sweep.points)} points, {total:.3g} particle-steps, "
-                      f"~{total * COST_RATE / 3600:.3g} core-hours at {COST_RATE:g} s per particle-step")
+                      f"~{total * rate / 3600:.3g} core-hours at {rate:.2g} s per particle-step ({source}); "
+                      f"not archived yet: {left:.3g}, ~{left * rate / 3600:.3g} core-hours")
                 continue
             result = run_sweep(sweep, out / name, scheduler=args.scheduler, workers=args.workers, analysis=False,
                                archive=None if archive is None else archive.resolve() / name)

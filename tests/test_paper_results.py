@@ -188,3 +188,15 @@ def test_sigterm_to_a_side_by_side_campaign_stops_every_child_at_a_checkpoint(tm
         summary = json.loads((folder / "summary.json").read_text())
         assert summary["stop_reason"] == "SIGTERM" and 0 < summary["t_end"] < 40
         assert (folder / "checkpoint.npz").exists()
+
+
+def test_dry_run_cost_comes_from_the_sweeps_archived_points_where_there_are_some(tmp_path):
+    import json
+
+    assert paper.measured_rate(tmp_path / "none") == (paper.COST_RATE, "the default rate")
+    for name, wall in (("a", 10.0), ("b", 30.0), ("c", 20.0)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "summary.json").write_text(json.dumps({"wall_seconds": wall, "steps": 1000,
+                                                                  "n_particles": 100}))
+    rate, source = paper.measured_rate(tmp_path)
+    assert rate == pytest.approx(20.0 / 1e5) and "3 archived points" in source
