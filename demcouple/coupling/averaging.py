@@ -276,6 +276,37 @@ def deposit_to_columns(x, z, radius, weight_x, weight_b, faces, length, area, ph
     return 0
 
 
+@jit_inline
+def column_velocity(faces, u, z):
+    """u(z) of a column at one height: linear between faces (u on the faces), z clamped to [faces[0], faces[-1]]."""
+    top = faces[faces.shape[0] - 1]
+    zi = min(max(z, faces[0]), top)
+    k = find_cell(faces, zi)
+    t = (zi - faces[k]) / (faces[k + 1] - faces[k])
+    return u[k] + t * (u[k + 1] - u[k])
+
+
+@jit_inline
+def channel_velocity(faces, u, length, x, z):
+    """u(x, z) of an x–z channel at one point: u (nx, n_cells + 1) on column centres x_c = (c + ½) L/nx and
+    faces; bilinear, periodic in x, z clamped to [faces[0], faces[-1]]."""
+    n_columns = u.shape[0]
+    top = faces[faces.shape[0] - 1]
+    zi = min(max(z, faces[0]), top)
+    k = find_cell(faces, zi)
+    t = (zi - faces[k]) / (faces[k + 1] - faces[k])
+    s = x * n_columns / length - 0.5  # position in column-centre units
+    c0f = math.floor(s)
+    w = s - c0f
+    c0 = int(c0f) % n_columns
+    if c0 < 0:
+        c0 += n_columns
+    c1 = (c0 + 1) % n_columns
+    u0 = u[c0, k] + t * (u[c0, k + 1] - u[c0, k])
+    u1 = u[c1, k] + t * (u[c1, k + 1] - u[c1, k])
+    return u0 + w * (u1 - u0)
+
+
 @jit
 def interpolate_velocity(z, faces, u, out):
     """Fluid velocity at the grain centres: linear in z between faces (u lives on the faces).
@@ -283,37 +314,18 @@ def interpolate_velocity(z, faces, u, out):
     z (n,) [d]; faces, u (n_cells + 1,) [d], [sqrt(g~ d)]; writes out (n,) [sqrt(g~ d)]; heights are clamped
     to [faces[0], faces[-1]]. O(log n_cells) per grain. Returns 0.
     """
-    top = faces[faces.shape[0] - 1]
     for i in range(z.shape[0]):
-        zi = min(max(z[i], faces[0]), top)
-        k = find_cell(faces, zi)
-        t = (zi - faces[k]) / (faces[k + 1] - faces[k])
-        out[i] = u[k] + t * (u[k + 1] - u[k])
+        out[i] = column_velocity(faces, u, z[i])
     return 0
 
 
 @jit
 def interpolate_velocity_xz(x, z, faces, u, length, out):
-    """Fluid velocity at the grain centres of an x–z channel: u (nx, n_cells + 1) on column centres
-    x_c = (c + ½) L/nx and faces; bilinear, periodic in x, heights clamped to [faces[0], faces[-1]].
+    """Fluid velocity at the grain centres of an x–z channel (``channel_velocity`` per grain).
 
     x, z (n,) [d]; length L [d]; writes out (n,) [sqrt(g~ d)]. With nx = 1 this is ``interpolate_velocity``.
     Returns 0.
     """
-    n_columns = u.shape[0]
-    top = faces[faces.shape[0] - 1]
     for i in range(z.shape[0]):
-        zi = min(max(z[i], faces[0]), top)
-        k = find_cell(faces, zi)
-        t = (zi - faces[k]) / (faces[k + 1] - faces[k])
-        s = x[i] * n_columns / length - 0.5  # position in column-centre units
-        c0f = math.floor(s)
-        w = s - c0f
-        c0 = int(c0f) % n_columns
-        if c0 < 0:
-            c0 += n_columns
-        c1 = (c0 + 1) % n_columns
-        u0 = u[c0, k] + t * (u[c0, k + 1] - u[c0, k])
-        u1 = u[c1, k] + t * (u[c1, k + 1] - u[c1, k])
-        out[i] = u0 + w * (u1 - u0)
+        out[i] = channel_velocity(faces, u, length, x[i], z[i])
     return 0

@@ -13,49 +13,19 @@ NumPy temporaries (views of ``position[:, 2]``, the velocity change) of every st
 ~2r/Δz slices per grain, 80 % of the coupling (benchmarks/coupling_kernels.py). The prefix deposit
 (``averaging.deposit_to_cells_prefix``, ``fluid.deposit = "prefix"``, the column's default) is what cuts that.
 
-Layers: the per-grain laws stay where they are (``interpolate_velocity``'s formula is ``column_velocity``,
-``drag_beta``, ``deposit_sphere``, ``added_mass_force``, ``symmetric_power``); the loops are here.
+Layers: the per-grain laws stay where they are (``averaging.column_velocity`` and ``channel_velocity``, which
+``interpolate_velocity`` and ``interpolate_velocity_xz`` apply per grain, ``drag_beta``, ``deposit_sphere``,
+``added_mass_force``, ``symmetric_power``); the loops are here.
 """
 from __future__ import annotations
 
 import math
 
 from demcouple._jit import jit, jit_inline
-from demcouple.coupling.averaging import (column_index, deposit_sphere, deposit_to_cells_prefix, find_cell,
-                                          inverse_cell_volumes)
+from demcouple.coupling.averaging import (channel_velocity, column_index, column_velocity, deposit_sphere,
+                                          deposit_to_cells_prefix, inverse_cell_volumes)
 from demcouple.coupling.drag_laws import drag_beta
 from demcouple.coupling.power_laws import added_mass_force, symmetric_power
-
-
-@jit_inline
-def column_velocity(faces, u, z):
-    """u(z) linear between faces (u on the faces), z clamped to [faces[0], faces[-1]]
-    (``averaging.interpolate_velocity`` for one grain, the same operations)."""
-    top = faces[faces.shape[0] - 1]
-    zi = min(max(z, faces[0]), top)
-    k = find_cell(faces, zi)
-    t = (zi - faces[k]) / (faces[k + 1] - faces[k])
-    return u[k] + t * (u[k + 1] - u[k])
-
-
-@jit_inline
-def channel_velocity(faces, u, length, x, z):
-    """u(x, z) of an x–z channel (``averaging.interpolate_velocity_xz`` for one grain, the same operations)."""
-    n_columns = u.shape[0]
-    top = faces[faces.shape[0] - 1]
-    zi = min(max(z, faces[0]), top)
-    k = find_cell(faces, zi)
-    t = (zi - faces[k]) / (faces[k + 1] - faces[k])
-    s = x * n_columns / length - 0.5
-    c0f = math.floor(s)
-    w = s - c0f
-    c0 = int(c0f) % n_columns
-    if c0 < 0:
-        c0 += n_columns
-    c1 = (c0 + 1) % n_columns
-    u0 = u[c0, k] + t * (u[c0, k + 1] - u[c0, k])
-    u1 = u[c1, k] + t * (u[c1, k + 1] - u[c1, k])
-    return u0 + w * (u1 - u0)
 
 
 @jit_inline
