@@ -17,22 +17,28 @@ from demcouple.scene.scene import Scene, scene_from_dict
 from demcouple.scene.validation import SceneError
 
 
+def read_toml_file(path: Path, error: type[Exception], what: str) -> dict:
+    """The table of the TOML file ``path``; ``error`` naming ``what`` (e.g. "scene file") and the path when the
+    file is missing, unreadable or not valid TOML."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error(f"{what} {str(path)!r} not found") from None
+    except OSError as exc:
+        raise error(f"{what} {str(path)!r} cannot be read: {exc.strerror or exc}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: invalid TOML: {exc}") from None
+
+
 def load_scene(path: str | os.PathLike, overrides: Iterable[str] = ()) -> Scene:
     """Read a scene TOML file, apply CLI overrides and validate (SceneError on any problem).
 
     A run folder's ``scene.resolved.toml`` written before a key existed gets that key's old value
     (``compat.with_older_defaults``): the folder resumes as it ran."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SceneError(f"scene file {str(path)!r} not found") from None
-    except OSError as exc:
-        raise SceneError(f"scene file {str(path)!r} cannot be read: {exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError(f"{path}: invalid TOML: {exc}") from None
+    data = read_toml_file(path, SceneError, "scene file")
     if path.name == RESOLVED_SCENE_FILE:
         data = with_older_defaults(data)
     return scene_from_dict(apply_overrides(data, overrides))

@@ -34,18 +34,13 @@ import itertools
 import json
 import os
 import re
-import sys
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from demcouple.scene.loader import read_toml_file
 from demcouple.scene.overrides import flatten_keys, override_text
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10 only
-    import tomli as tomllib
 
 __all__ = ["SweepError", "SweepPoint", "Sweep", "load_sweep", "sweep_from_dict", "point_name"]
 
@@ -154,16 +149,7 @@ def _read_base(base: Any, folder: Path) -> tuple[dict, str]:
     if isinstance(base, str):
         path = Path(os.path.expanduser(base))
         path = path if path.is_absolute() else folder / path
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise SweepError(f"base = {json.dumps(base)}: no such scene file ({path})") from None
-        except OSError as exc:
-            raise SweepError(f"base = {json.dumps(base)}: cannot read {path} ({exc.strerror or exc})") from None
-        try:
-            return tomllib.loads(text), str(path)
-        except tomllib.TOMLDecodeError as exc:
-            raise SweepError(f"base = {json.dumps(base)}: {path} is not valid TOML ({exc})") from None
+        return read_toml_file(path, SweepError, f"base = {json.dumps(base)}: scene file"), str(path)
     if isinstance(base, Mapping):
         return dict(base), "[base]"
     raise SweepError(f"base = {_toml_text(base)}: must be a scene file path or a [base] table of scene sections")
@@ -339,14 +325,5 @@ def _series(points: list[SweepPoint], along: str, order: str) -> list[SweepPoint
 def load_sweep(path: str | os.PathLike, overrides: Iterable[str] = ()) -> Sweep:
     """Read and validate a sweep file (SweepError naming the key on any problem)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SweepError(f"sweep file {str(path)!r} not found") from None
-    except OSError as exc:
-        raise SweepError(f"sweep file {str(path)!r} cannot be read: {exc.strerror or exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"{path}: invalid TOML: {exc}") from None
+    data = read_toml_file(path, SweepError, "sweep file")
     return sweep_from_dict(data, path.resolve().parent, overrides, source=str(path))
