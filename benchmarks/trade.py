@@ -333,6 +333,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dry-run", action="store_true", help="write the sweep files, list the points, run nothing")
     ap.add_argument("--rate", type=float, help="with --dry-run: wall seconds per particle-step to project the cost")
     ap.add_argument("--analyze-only", action="store_true", help="only the analysis of what finished")
+    ap.add_argument("--restore-only", action="store_true",
+                    help="restore the archived points, run none, then the tables (a fresh clone's tables in seconds "
+                         "while some points are still to run)")
     ap.add_argument("--no-reference", action="store_true",
                     help="leave the reference out (a regime's most expensive point: aeolian ~1-1.5 core-hours per "
                          "seed); the tables then give differences from the baseline, marked as such, and no preset "
@@ -344,6 +347,8 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out.resolve()
     results = args.results or (out / "results" if args.pilot else RESULTS)
     archive = args.archive or (None if args.pilot else ARCHIVE)
+    if args.restore_only and archive is None:
+        ap.error("--restore-only restores from an archive: give --archive (the pilot has none by default)")
     command = "python benchmarks/trade.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None
                                                                                   else sys.argv[1:]))
     source = f"{git_commit()}, {command}"
@@ -364,9 +369,11 @@ def main(argv: list[str] | None = None) -> int:
         from demcouple.sweep import load_sweep, run_sweep
 
         result = run_sweep(load_sweep(path), out / regime, scheduler=args.scheduler, workers=args.workers,
-                           analysis=False, archive=None if archive is None else archive / regime)
-        print(f"trade: {regime}: {len(result.done) + len(result.skipped)} points finished, "
-              f"{len(result.failed)} failed, {len(result.interrupted)} interrupted", flush=True)
+                           analysis=False, archive=None if archive is None else archive / regime,
+                           restore_only=args.restore_only)
+        print(f"trade: {regime}: {len(result.done) + len(result.skipped) + len(result.restored)} points finished, "
+              f"{len(result.failed)} failed, {len(result.interrupted)} interrupted"
+              + (f", {len(result.not_run)} not run (--restore-only)" if result.not_run else ""), flush=True)
         if result.failed:
             status = 3
     if args.dry_run:

@@ -1,4 +1,5 @@
-"""``demcouple sweep SWEEP.toml --out DIR [--archive ARCHIVE] [--scheduler ADDRESS] [--workers N] [--set k=v ...]``.
+"""``demcouple sweep SWEEP.toml --out DIR [--archive ARCHIVE [--restore-only]] [--scheduler ADDRESS] [--workers N]
+[--set k=v ...]``.
 
 Exit status: 0 every point finished (and the analysis ran, unless --no-analysis); 2 bad input (the sweep file,
 an override, the options, a scheduler that cannot be reached: one line naming the key, nothing run); 3 some
@@ -29,6 +30,9 @@ def add_parser(subparsers):
                    help="keep each finished point's summary.json and scene.resolved.toml (and a checkpoint a "
                         "series still needs) in ARCHIVE/<name>/ (small: commit it); points found there are "
                         "restored, not run (a fresh clone continues the campaign)")
+    s.add_argument("--restore-only", action="store_true",
+                   help="with --archive: restore the archived points, run none (the table and the analysis of "
+                        "what the archive holds)")
     s.add_argument("--scheduler", metavar="ADDRESS",
                    help="an existing Dask scheduler, e.g. tcp://host:8786 (default: a local cluster)")
     s.add_argument("--workers", type=int, metavar="N",
@@ -57,6 +61,8 @@ def cmd_sweep(args) -> int:
         return _error(f"--workers {args.workers}: give at least 1 worker process")
     if args.workers is not None and args.scheduler:
         return _error("--workers applies to the local cluster only; with --scheduler the cluster has its workers")
+    if args.restore_only and args.archive is None:
+        return _error("--restore-only restores from an archive: give --archive ARCHIVE")
     try:
         sweep = load_sweep(args.sweep, args.set)
     except SweepError as exc:
@@ -77,14 +83,15 @@ def cmd_sweep(args) -> int:
     try:
         result = run_sweep(sweep, out, scheduler=args.scheduler, workers=args.workers,
                            analysis=not args.no_analysis, progress=None if args.quiet else sys.stderr,
-                           archive=args.archive)
+                           archive=args.archive, restore_only=args.restore_only)
     except SweepError as exc:  # the scheduler cannot be reached
         return _error(str(exc))
     failed = result.failed + result.interrupted
     n = len(sweep.points)
-    print(f"{n - len(failed)} of {n} points finished ({len(result.skipped)} skipped as finished before), "
-          f"{len(failed)} failed"
+    finished = n - len(failed) - len(result.not_run)
+    print(f"{finished} of {n} points finished ({len(result.skipped)} skipped as finished before), {len(failed)} failed"
           + (f", {len(result.restored)} restored from the archive" if result.restored else "")
+          + (f", {len(result.not_run)} not run (--restore-only)" if result.not_run else "")
           + f"; table {out / 'sweep.csv'}"
           + (f", analysis {out / 'analysis'}" if result.analysis is True else ""))
     for name in failed:

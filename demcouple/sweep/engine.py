@@ -52,8 +52,8 @@ PROGRESS_HEARTBEAT = 60.0  # [s] a progress line at least this often while nothi
 @dataclass
 class SweepResult:
     """What a sweep did: ``rows`` (point name -> sweep.csv row), the names ``done``, ``failed``, ``skipped``
-    (finished before this invocation), ``interrupted``, ``restored`` (from the archive); ``analysis`` None (not
-    run), True, or the reason it failed."""
+    (finished before this invocation), ``interrupted``, ``restored`` (from the archive), ``not_run`` (still to
+    run, left so by ``restore_only``); ``analysis`` None (not run), True, or the reason it failed."""
 
     out_dir: Path
     rows: dict[str, dict] = field(default_factory=dict)
@@ -62,6 +62,7 @@ class SweepResult:
     skipped: list[str] = field(default_factory=list)
     interrupted: list[str] = field(default_factory=list)
     restored: list[str] = field(default_factory=list)  # restored from --archive: done, only their summaries here
+    not_run: list[str] = field(default_factory=list)  # restore_only: the points neither finished nor archived
     analysis: Any = None
 
 
@@ -233,10 +234,13 @@ def kept_rows(todo: list[str], fresh: set[str], previous: dict[str, dict]) -> di
 
 
 def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: int | None = None,
-              analysis: bool = True, progress: TextIO | None = sys.stderr, archive=None) -> SweepResult:
+              analysis: bool = True, progress: TextIO | None = sys.stderr, archive=None,
+              restore_only: bool = False) -> SweepResult:
     """Run every point of ``sweep`` that is not finished into ``out_dir/points/<name>``; see the module docstring.
 
     ``archive``: a folder that keeps the finished points' small files across machines (module docstring).
+    ``restore_only``: restore what the archive holds and run nothing (no cluster is started); the points still to
+    run are ``result.not_run``: the tables of a campaign on a fresh clone, in seconds, while some points are left.
 
     Raises what interrupts it (KeyboardInterrupt, the CLI's signal exception) after asking the running points to
     stop at a checkpoint and writing sweep.csv.
@@ -306,6 +310,11 @@ def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: i
         prog.say(f"FAILED {name}: {result.rows[name]['reason']}")
     futures: dict[Any, str] = {}
     token = uuid.uuid4().hex[:8]  # this invocation's: task keys, and the stop requests it may send
+    if restore_only:
+        result.not_run = list(todo)
+        if todo:
+            prog.say(f"{len(todo)} of {len(points)} points neither finished nor archived: not run (restore only)")
+        todo = []
     try:
         if todo:
             client, cluster = _start_cluster(scheduler, workers)

@@ -42,6 +42,13 @@ def test_a_deleted_out_folder_is_restored_from_the_archive(tmp_path, write_sweep
         assert (folder / MARKER).exists() and not (folder / "run.h5").exists()
     r = cli("sweep", path, "--out", out, "--archive", archive, "--workers", "1", "--no-analysis")  # then: skipped
     assert r.returncode == 0 and "2 skipped" in r.stdout, (r.stdout, r.stderr)
+    # --restore-only: a campaign's tables from its archive while a point is still to run; that point is not run
+    shutil.rmtree(out)
+    shutil.rmtree(archive / names[1])
+    r = cli("sweep", path, "--out", out, "--archive", archive, "--restore-only", "--no-analysis")
+    assert r.returncode == 0 and "1 restored from the archive, 1 not run" in r.stdout, (r.stdout, r.stderr)
+    assert "points to run" not in r.stderr and not (out / "points" / names[1]).exists()
+    assert [row["point"] for row in read_csv(out / "sweep.csv")] == [names[0]]
 
 
 @pytest.mark.slow

@@ -95,7 +95,8 @@ def test_bad_sweep_file_is_a_one_line_error(tmp_path, text, args, words):
 def test_bad_options_are_one_line_errors(tmp_path, write_sweep):
     path = write_sweep(grid={"physics.Theta": [0.1]})
     for args, word in ((["--workers", "0"], "--workers"),
-                       (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "--scheduler")):
+                       (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "--scheduler"),
+                       (["--restore-only"], "--archive")):
         r = cli("sweep", path, "--out", tmp_path / "o", *args, timeout=120)
         assert r.returncode == 2 and word in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
 
