@@ -14,7 +14,7 @@ conservation) and Σ_k A Δz_k φ_k = Σ_i V_i for any placement.
 x–z channel (``fluid.openfoam.dims = 2``, nx columns of width L/nx): the same with the horizontal area of a
 column, A/nx, and each grain in the column of its centre.
 
-Layers: laws ``sphere_slab_volume``, ``deposit_sphere``, ``column_index``; kernels ``deposit_to_cells``,
+Layers: laws ``sphere_slab_volume``, ``slice_share``, ``deposit_sphere``, ``column_index``; kernels ``deposit_to_cells``,
 ``deposit_to_columns`` (serial scatters: many grains write the same cell, so no prange here),
 ``interpolate_velocity`` and ``interpolate_velocity_xz``.
 """
@@ -32,6 +32,15 @@ def sphere_cap_primitive(x, radius):
     """W(x) = π (r² x − x³/3) [d³]; the sphere volume between heights a <= b (relative to the centre, both
     in [−r, r]) is W(b) − W(a). Summing slices as differences of W telescopes, so shares add up exactly."""
     return math.pi * (radius * radius * x - x * x * x / 3.0)
+
+
+@jit_inline
+def slice_share(w_hi, w_lo):
+    """The slice volume W(x_hi) − W(x_lo) [d³], at least 0. W is flat at the poles (W'(±r) = 0), so where a
+    face lies within ~1e-8 d of a pole the difference of two rounded W values can come out −1e-17 instead of
+    +1e-18; in a cell no other grain touched during the coupling interval that made B < 0 and stopped the run
+    (aeolian, grid 0.025 d: tests/coupling/test_averaging.py::test_shares_near_a_pole_are_not_negative)."""
+    return max(w_hi - w_lo, 0.0)
 
 
 @jit
@@ -91,7 +100,7 @@ def deposit_sphere(zc, r, fx, fb, faces, inv_volume, phi_out, f_out, b_out):
         else:
             x_hi = min(max(faces[k + 1] - zc, -r), r)
         w_hi = sphere_cap_primitive(x_hi, r)
-        v = w_hi - w_lo
+        v = slice_share(w_hi, w_lo)
         w_lo = w_hi
         inv = inv_volume[k]
         phi_out[k] += v * inv
@@ -182,13 +191,12 @@ def deposit_to_cells_prefix(z, radius, weight_x, weight_b, faces, area, phi_out,
             deposit_sphere(zc, r, fx, fb, faces, inv_volume, phi_out, f_out, b_out)
             continue
         # the two end slices, exact
-        w_a = sphere_cap_primitive(min(max(faces[k0 + 1] - zc, -r), r), r)
-        v = w_a - sphere_cap_primitive(-r, r)
+        v = slice_share(sphere_cap_primitive(min(max(faces[k0 + 1] - zc, -r), r), r), sphere_cap_primitive(-r, r))
         inv = inv_volume[k0]
         phi_out[k0] += v * inv
         f_out[k0] += fx * v * inv
         b_out[k0] += fb * v * inv
-        v = sphere_cap_primitive(r, r) - sphere_cap_primitive(min(max(faces[k1] - zc, -r), r), r)
+        v = slice_share(sphere_cap_primitive(r, r), sphere_cap_primitive(min(max(faces[k1] - zc, -r), r), r))
         inv = inv_volume[k1]
         phi_out[k1] += v * inv
         f_out[k1] += fx * v * inv
@@ -240,9 +248,10 @@ def deposit_to_cells_prefix(z, radius, weight_x, weight_b, faces, area, phi_out,
         d2 = hi * hi - lo * lo
         d3 = (hi * hi * hi - lo * lo * lo) / 3.0
         inv = math.pi * inv_volume[k]
-        phi_out[k] += (s0 * d1 + s1 * d2 - s2 * d3) * inv
+        # φ and B shares are volumes (times β >= 0): never below 0, whatever the running sums' residue
+        phi_out[k] += max(s0 * d1 + s1 * d2 - s2 * d3, 0.0) * inv
         f_out[k] += (s3 * d1 + s4 * d2 - s5 * d3) * inv
-        b_out[k] += (s6 * d1 + s7 * d2 - s8 * d3) * inv
+        b_out[k] += max(s6 * d1 + s7 * d2 - s8 * d3, 0.0) * inv
     if k_end > 0:
         for q in range(9):
             work[q, k_end] = 0.0

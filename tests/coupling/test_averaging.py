@@ -4,7 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from demcouple.coupling.averaging import deposit_to_cells, find_cell, interpolate_velocity, sphere_slab_volume
+from demcouple.coupling.averaging import (deposit_to_cells, deposit_to_cells_prefix, deposit_to_columns, find_cell,
+                                         interpolate_velocity, sphere_slab_volume)
 from demcouple.fluid.grid import cell_widths, make_grid
 
 
@@ -127,6 +128,45 @@ def test_deposit_accumulates():
     phi1, f1, _ = run_deposit(z, r, w, w, faces, 1.0)
     np.testing.assert_allclose(phi, 2 * phi1, rtol=1e-15)
     np.testing.assert_allclose(f, 2 * f1, rtol=1e-15)
+
+
+def pole_cases(n=3000, seed=0):
+    """Grains whose top or bottom pole lies 1e-12 … 1e-6 d beyond a face of the 0.025 d grid (the accurate
+    preset's): where W(x) = π (r² x − x³/3) is flat, so the rounded difference of two W values can be < 0."""
+    rng = np.random.default_rng(seed)
+    faces = np.ascontiguousarray(make_grid(300.0, dz_fine=0.025), dtype=np.float64)
+    r = rng.uniform(0.45, 0.55, n)
+    k = rng.integers(40, 700, n)
+    delta = 10.0 ** rng.uniform(-12.0, -6.0, n)
+    zc = np.where(rng.random(n) < 0.5, faces[k] - r + delta, faces[k] + r - delta)
+    return faces, zc, r
+
+
+def test_shares_near_a_pole_are_not_negative():
+    """φ and B shares are volumes: >= 0 in every cell, one grain at a time (no other grain's share to hide a
+    negative one), for the exact, prefix and x–z deposits; the totals stay the sphere volume and Σ β.
+    (Before ``slice_share`` clamped them, ~7 % of these cases gave B ~ −1e-14 in the pole's cell, and an
+    aeolian run at grid 0.025 d stopped with "B (drag coefficient density) must be >= 0".)"""
+    faces, zc, r = pole_cases()
+    n_cells = faces.size - 1
+    dz = np.diff(faces)
+    work = np.zeros((9, faces.size))
+    for i in range(zc.size):
+        z1, r1 = zc[i:i + 1], r[i:i + 1]
+        beta = np.array([2.0])
+        cells = [np.zeros(n_cells) for _ in range(3)]
+        deposit_to_cells(z1, r1, np.ones(1), beta, faces, 1.0, *cells)
+        prefix = [np.zeros(n_cells) for _ in range(3)]
+        deposit_to_cells_prefix(z1, r1, np.ones(1), beta, faces, 1.0, *prefix, work)
+        columns = [np.zeros((3, n_cells)) for _ in range(3)]
+        deposit_to_columns(np.array([1.0]), z1, r1, np.ones(1), beta, faces, 3.0, 3.0, *columns)
+        # rel: exact slices telescope to rounding; the prefix sums to its stated ~1e-12 (test_deposit_prefix)
+        for phi, b, rel in ((cells[0], cells[2], 1e-13), (prefix[0], prefix[2], 1e-11),
+                            (columns[0], columns[2], 1e-13)):
+            assert phi.min() >= 0.0 and b.min() >= 0.0, (zc[i], r[i])
+            volume = 4.0 / 3.0 * np.pi * r[i] ** 3
+            assert np.sum(phi * dz) == pytest.approx(volume, rel=rel)
+            assert np.sum(b * dz) == pytest.approx(2.0, rel=rel)
 
 
 def test_interpolate_velocity():
