@@ -371,7 +371,7 @@ def main(argv: list[str] | None = None) -> int:
         result = run_sweep(load_sweep(path), out / regime, scheduler=args.scheduler, workers=args.workers,
                            analysis=False, archive=None if archive is None else archive / regime,
                            restore_only=args.restore_only)
-        print(f"trade: {regime}: {len(result.done) + len(result.skipped) + len(result.restored)} points finished, "
+        print(f"trade: {regime}: {result.n_finished} points finished, "
               f"{len(result.failed)} failed, {len(result.interrupted)} interrupted"
               + (f", {len(result.not_run)} not run (--restore-only)" if result.not_run else ""), flush=True)
         if result.failed:

@@ -88,8 +88,7 @@ def cmd_sweep(args) -> int:
         return _error(str(exc))
     failed = result.failed + result.interrupted
     n = len(sweep.points)
-    finished = n - len(failed) - len(result.not_run)
-    print(f"{finished} of {n} points finished ({len(result.skipped)} skipped as finished before), {len(failed)} failed"
+    print(f"{result.n_finished} of {n} points finished ({len(result.skipped)} skipped as finished before), {len(failed)} failed"
           + (f", {len(result.restored)} restored from the archive" if result.restored else "")
           + (f", {len(result.not_run)} not run (--restore-only)" if result.not_run else "")
           + f"; table {out / 'sweep.csv'}"

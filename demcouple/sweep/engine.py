@@ -65,6 +65,11 @@ class SweepResult:
     not_run: list[str] = field(default_factory=list)  # restore_only: the points neither finished nor archived
     analysis: Any = None
 
+    @property
+    def n_finished(self) -> int:
+        """Points with a finished run's numbers now: run by this invocation, skipped, or restored."""
+        return len(self.done) + len(self.skipped) + len(self.restored)
+
 
 def default_workers() -> int:
     """One worker per core this process may use."""
@@ -114,6 +119,7 @@ class _Progress:
         self.done = skipped
         self.failed = 0
         self.interrupted = 0
+        self.not_run = 0  # restore_only: neither finished nor archived, so not run by this invocation
         self.walls: list[float] = []
         self.last_line = ""
         self.last_time = 0.0
@@ -159,11 +165,13 @@ class _Progress:
     def report(self, force: bool = False) -> None:
         with self.lock:
             running = len(self.running)
-            ended = self.done + self.failed + self.interrupted
+            ended = self.done + self.failed + self.interrupted + self.not_run
             waiting = max(0, self.total - ended - running)
             line = f"{self.done}/{self.total} done, {running} running, {self.failed} failed, {waiting} waiting"
             if self.interrupted:
                 line += f", {self.interrupted} interrupted"
+            if self.not_run:
+                line += f", {self.not_run} not run (restore only)"
             if self.beds:
                 line += f", settling {len(self.beds)} bed{'s' if len(self.beds) > 1 else ''}"
             remaining = self.total - ended
@@ -312,6 +320,7 @@ def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: i
     token = uuid.uuid4().hex[:8]  # this invocation's: task keys, and the stop requests it may send
     if restore_only:
         result.not_run = list(todo)
+        prog.not_run = len(todo)
         if todo:
             prog.say(f"{len(todo)} of {len(points)} points neither finished nor archived: not run (restore only)")
         todo = []

@@ -48,6 +48,7 @@ def test_a_deleted_out_folder_is_restored_from_the_archive(tmp_path, write_sweep
     r = cli("sweep", path, "--out", out, "--archive", archive, "--restore-only", "--no-analysis")
     assert r.returncode == 0 and "1 restored from the archive, 1 not run" in r.stdout, (r.stdout, r.stderr)
     assert "points to run" not in r.stderr and not (out / "points" / names[1]).exists()
+    assert r.stderr.splitlines()[-1].endswith("1/2 done, 0 running, 0 failed, 0 waiting, 1 not run (restore only)")
     assert [row["point"] for row in read_csv(out / "sweep.csv")] == [names[0]]
 
 
