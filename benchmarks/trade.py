@@ -42,7 +42,7 @@ import shutil
 import subprocess
 import sys
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -68,7 +68,6 @@ class Profile:
     reference: dict[str, dict[str, Any]]  # regime -> keys of the reference point (besides the seed)
     knobs: dict[str, list]                # knob -> its values (the baseline's value left out)
     seeds: int
-    openfoam_coupling: list[int] = field(default_factory=list)
 
 
 FULL = Profile(
@@ -90,7 +89,8 @@ FULL = Profile(
            "window": [0.25, 0.5, 2.0],                         # x run.duration of the baseline
            "profile_every": [0, 1, 20, 100],                   # DEM steps; the example's (fluvial 5, aeolian 45) is the baseline, 0 = off
            "dims": [{"domain.dims": "3d", "domain.width": 4.0}],
-           "openfoam": [20, 100, 500],                         # its coupling interval [DEM steps]
+           "openfoam": [500, 100, 20],                         # its coupling interval [DEM steps]; cheapest
+                                                               # first (~2.6 s a solve): a stopped campaign has those
            "preset": ["fast", "balanced", "accurate"],
            "switch": ["added_mass", "outputs_off"]},
     seeds=4,
