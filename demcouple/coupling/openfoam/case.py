@@ -205,7 +205,11 @@ class OpenFOAMCase:
         xf.atomic_write_text(path, head + "(\n" + rows + "\n)" + body[stop + 1:])
 
     def run(self, app: str, deadline: float | None = None) -> Path:
-        """Run OpenFOAM application ``app`` in the case (log in ``log.<app>``) before ``deadline`` (monotonic)."""
+        """Run OpenFOAM application ``app`` in the case (log in ``log.<app>``) before ``deadline`` (monotonic).
+
+        The application runs in a session of its own: a SIGINT or SIGTERM to the run's process group (Ctrl-C, a
+        sweep stopped with ``kill -- -PGID``) reaches this process, which stops at a checkpoint after the solve,
+        instead of also killing the solver mid-solve, which failed the run (exit status -15)."""
         log = self.case_dir / f"log.{app}"
         timeout = None if deadline is None else max(deadline - time.monotonic(), 1.0)
         env = dict(self.env, PWD=str(self.case_dir))
@@ -213,7 +217,7 @@ class OpenFOAMCase:
         try:
             with open(log, "w") as fh:
                 proc = subprocess.run([app], cwd=self.case_dir, env=env, stdout=fh, stderr=subprocess.STDOUT,
-                                      timeout=timeout)
+                                      timeout=timeout, start_new_session=True)
         except subprocess.TimeoutExpired:
             raise OpenFOAMTimeoutError(f"{app} exceeded the time-out of {self.timeout_s:g} s per call "
                                        f"(fluid.openfoam.timeout_s) in {self.case_dir}", _tail(log), log) from None
