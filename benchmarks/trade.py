@@ -89,8 +89,9 @@ FULL = Profile(
            "window": [0.25, 0.5, 2.0],                         # x run.duration of the baseline
            "profile_every": [0, 1, 20, 100],                   # DEM steps; the example's (fluvial 5, aeolian 45) is the baseline, 0 = off
            "dims": [{"domain.dims": "3d", "domain.width": 4.0}],
-           "openfoam": [500, 100, 20],                         # its coupling interval [DEM steps]; cheapest
-                                                               # first (0.26 s a solve, 1D column): a stopped campaign has those
+           "openfoam": [500, 100, 20],                         # its coupling interval [DEM steps], listed
+                                                               # cheapest first (0.26 s a solve, 1D column); Dask
+                                                               # still picks the order among ready points
            "preset": ["fast", "balanced", "accurate"],
            "switch": ["added_mass", "outputs_off"]},
     seeds=4,
