@@ -16,7 +16,8 @@ predecessor that failed or was interrupted leaves it not run); it starts from th
 finishes is copied to ``ARCHIVE/<name>/`` (summary.json, scene.resolved.toml; its checkpoint.npz while a point
 continuing from it has not finished), and a point whose folder is missing but whose archived copy fits its scene is
 restored from there and counted as done (a restored predecessor without a checkpoint whose successor must run is
-run again).
+run again). sweep.csv keeps the rows of points outside this sweep whose folder is still in OUT/points (a sweep
+over a subset of a campaign's points loses none of the others' rows, failures included).
 """
 from __future__ import annotations
 
@@ -32,6 +33,7 @@ import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
+from collections.abc import Iterable
 from typing import Any, TextIO
 
 from demcouple.sweep import archive as archive_files
@@ -241,6 +243,15 @@ def kept_rows(todo: list[str], fresh: set[str], previous: dict[str, dict]) -> di
     return {n: dict(previous[n]) for n in todo if n in previous and n not in fresh}
 
 
+def other_points_rows(previous: dict[str, dict], names: Iterable[str], points_dir: Path) -> list[dict]:
+    """The sweep.csv rows of points outside this sweep whose folder is still in ``points_dir``: a sweep run on a
+    subset of a campaign's points (another file, or a benchmark asked for some of its knobs) keeps the rows of the
+    others, their failures included, which no folder records. A row whose folder is gone is dropped (as in
+    ``kept_rows``)."""
+    inside = set(names)
+    return [dict(row) for name, row in previous.items() if name not in inside and (points_dir / name).is_dir()]
+
+
 def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: int | None = None,
               analysis: bool = True, progress: TextIO | None = sys.stderr, archive=None,
               restore_only: bool = False) -> SweepResult:
@@ -264,8 +275,10 @@ def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: i
               for p in sweep.points}
     order = list(points)
 
+    others = other_points_rows(previous, order, points_dir)
+
     def save() -> None:
-        write_table(table, [result.rows[n] for n in order if n in result.rows], sweep.keys)
+        write_table(table, [result.rows[n] for n in order if n in result.rows] + others, sweep.keys)
 
     prog = _Progress(progress, len(points), workers or 1, 0)
     todo: list[str] = []

@@ -125,3 +125,26 @@ def test_a_point_whose_run_is_gone_loses_its_old_row_until_it_runs_again():
                 "c": {"point": "c", "status": "done"}}  # finished: not to run
     kept = kept_rows(["a", "b"], {"a"}, previous)
     assert kept == {"b": previous["b"]} and kept["b"] is not previous["b"]
+
+
+def test_a_sweep_over_some_points_keeps_the_rows_of_the_others(tmp_path):
+    from demcouple.sweep.engine import other_points_rows
+
+    (tmp_path / "b").mkdir()
+    previous = {"a": {"point": "a", "status": "done"},  # in this sweep: its row is this invocation's to write
+                "b": {"point": "b", "status": "failed", "reason": "overlap"},  # another sweep's, folder here
+                "c": {"point": "c", "status": "done"}}  # another sweep's, folder deleted: its run is gone
+    kept = other_points_rows(previous, ["a"], tmp_path)
+    assert kept == [previous["b"]] and kept[0] is not previous["b"]
+
+
+def test_a_restore_only_sweep_over_some_points_leaves_the_failure_row_of_another_in_sweep_csv(tmp_path, write_sweep):
+    out = tmp_path / "sweep"
+    (out / "points" / "Theta=0.5").mkdir(parents=True)  # a point of a larger campaign that failed in its folder
+    (out / "sweep.csv").write_text("point,physics.Theta,status,reason\nTheta=0.5,0.5,failed,overlap too large\n")
+    (tmp_path / "archive").mkdir()
+    r = cli("sweep", write_sweep(grid={"physics.Theta": [0.1, 0.2]}), "--out", out, "--archive", tmp_path / "archive",
+            "--restore-only")
+    assert r.returncode in (0, 3), (r.stdout, r.stderr)
+    rows = {row["point"]: row for row in read_csv(out / "sweep.csv")}
+    assert rows["Theta=0.5"]["status"] == "failed" and rows["Theta=0.5"]["reason"] == "overlap too large"
