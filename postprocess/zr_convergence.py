@@ -12,6 +12,12 @@ as the window grows: ``convergence_table`` evaluates each estimator on
   fixed time span (fewer samples of the same flow).
 
 ``spread`` of the last row per estimator (the full window) is the systematic error the fits carry.
+
+Beside the fixed windows, the sample-adaptive rule (``adaptive``: ``reference_height``'s ``min_samples``, named
+``zr_n<N>``): a fit window of at least ±``ZR_WINDOW`` grown until it holds N independent grain samples, so that it
+is wide where the flow is dilute and shrinks as the statistics grow. On 1181 d of aeolian saltation a fixed
+±0.25 d window put z_r at 11.6 d on half of a 50-row window and at 9.7 d on all of it; the adaptive rule stays
+within 9.3–9.9 d from 20 % of the window on (docs/results/paper/README.md, "z_r convergence").
 """
 from __future__ import annotations
 
@@ -19,7 +25,7 @@ import math
 
 import numpy as np
 
-from demcouple.diagnostics.bed_surface import bed_surface_from_rows, rows_in_window
+from demcouple.diagnostics.bed_surface import ZR_MIN_SAMPLES, ZR_WINDOW, bed_surface_from_rows, rows_in_window
 from postprocess.run_numbers import ZR_ESTIMATORS, estimator_name
 
 FRACTIONS = (0.05, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0)
@@ -37,10 +43,16 @@ def _thinned(rows: dict, stride: int) -> dict:
     return out
 
 
-def _entry(kind, w, rows, t_from, t_to, stride) -> dict:
-    surface = bed_surface_from_rows(rows, t_from, t_to, window=w)
+def adaptive_name(min_samples: float) -> str:
+    """The column name of the sample-adaptive rule with ``min_samples`` grain samples per fit window."""
+    return f"zr_n{min_samples:.0f}"
+
+
+def _entry(kind, w, rows, t_from, t_to, stride, min_samples: float = 0.0) -> dict:
+    surface = bed_surface_from_rows(rows, t_from, t_to, window=w, min_samples=min_samples)
     sel = rows_in_window(rows, t_from, t_to)  # the rows bed_surface_from_rows averages
-    return {"kind": kind, "estimator": estimator_name(w), "window_d": w, "t_span": t_to - t_from, "stride": stride,
+    name = adaptive_name(min_samples) if min_samples > 0 else estimator_name(w)
+    return {"kind": kind, "estimator": name, "window_d": w, "t_span": t_to - t_from, "stride": stride,
             "n_rows": int(sel.size),
             "n_samples": int(np.asarray(rows["n_samples"])[sel].sum()),
             "z_r": surface.z_r if surface else math.nan, "M_star": surface.M_star if surface else math.nan,
@@ -48,14 +60,16 @@ def _entry(kind, w, rows, t_from, t_to, stride) -> dict:
 
 
 def convergence_table(rows: dict, t_from: float, t_end: float, estimators=ZR_ESTIMATORS,
-                      fractions=FRACTIONS, strides=STRIDES) -> list[dict]:
-    """The rows of the convergence table (``COLUMNS``) of profile ``rows`` over the window [t_from, t_end]."""
+                      fractions=FRACTIONS, strides=STRIDES, adaptive=(ZR_MIN_SAMPLES,)) -> list[dict]:
+    """The rows of the convergence table (``COLUMNS``) of profile ``rows`` over the window [t_from, t_end]: each
+    fixed window W of ``estimators``, then the sample-adaptive rule for each N of ``adaptive`` (window_d = its
+    least half-width, ``ZR_WINDOW``)."""
     out = []
-    for w in estimators:
+    for w, n in [(w, 0.0) for w in estimators] + [(ZR_WINDOW, n) for n in adaptive]:
         for f in fractions:
-            out.append(_entry("time", w, rows, t_from, t_from + f * (t_end - t_from), 1))
+            out.append(_entry("time", w, rows, t_from, t_from + f * (t_end - t_from), 1, n))
         for k in strides:
-            out.append(_entry("samples", w, _thinned(rows, k), t_from, t_end, k))
+            out.append(_entry("samples", w, _thinned(rows, k), t_from, t_end, k, n))
     return out
 
 

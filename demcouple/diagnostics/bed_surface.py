@@ -24,11 +24,30 @@ MIN_COUNT = 100  # grain samples per merged rarefied box (BinningRule.min_count'
 # (the snapshot interval MIN_COUNT was chosen for)
 DECORRELATION_TIME = 0.5
 MIN_ROWS = 4  # profile rows a window needs before z_r is computed from it
+# [grain samples] the sample-adaptive rule's fit window holds at least this many independent grain samples
+# (``reference_height``'s ``min_samples``): at sigma_vx ~ 2 (saltation) the slope of a 1 d window then has a noise
+# of a few % of d<v_x>/dz; measured on 1181 d aeolian runs (docs/results/paper/README.md, "z_r convergence")
+ZR_MIN_SAMPLES = 1e4
 # the /profiles_onthefly fields the rule reads (besides "t", "t_start", "n_samples", "edges")
 ROW_FIELDS = ("count", "phi", "rho_phi_vx", "rho_phi_vz", "rho_phi_vzvz", "P_con_zz")
 
 
-def reference_height(z, dz, phi, vx, p_zz, occupied, window: float = ZR_WINDOW) -> float:
+def sample_window(z, samples, k: int, window: float, min_samples: float) -> tuple[int, int] | None:
+    """The boxes lo..hi (inclusive) of the sample-adaptive fit window around box ``k`` (``z`` ascending): the boxes
+    whose centres lie within +-``window`` of z[k] (the fixed rule's window), grown by one box each side at a time
+    until they hold at least ``min_samples`` independent grain samples (sum of ``samples``). None where it would
+    need a box beyond either end of the profile (a window clipped there would be lopsided)."""
+    lo = int(np.searchsorted(z, z[k] - window - 1e-9, side="left"))
+    hi = int(np.searchsorted(z, z[k] + window + 1e-9, side="right")) - 1
+    while np.sum(samples[lo:hi + 1]) < min_samples:
+        if lo == 0 or hi == z.size - 1:
+            return None
+        lo, hi = lo - 1, hi + 1
+    return lo, hi
+
+
+def reference_height(z, dz, phi, vx, p_zz, occupied, window: float = ZR_WINDOW, samples=None,
+                     min_samples: float = 0.0) -> float:
     """z_r: the height of the maximum of P_zz d<v_x>/dz [d].
 
     z, dz (n_b,) box centres and heights [d]; phi (n_b,) volume fraction; vx (n_b,) mass-weighted <v_x>;
@@ -40,6 +59,12 @@ def reference_height(z, dz, phi, vx, p_zz, occupied, window: float = ZR_WINDOW) 
     estimate, whose box-scale noise makes the argmax jump between layers by ~0.5 d at 300 snapshots); z_r is the
     vertex of the parabola through the largest product and its two neighbours when these are the adjacent
     boxes (clipped to them), else the centre of the box with the largest product.
+
+    Sample-adaptive rule (``min_samples`` > 0 with ``samples`` (n_b,), the independent grain samples of each box):
+    the fit window of each box is ``sample_window`` (at least +-``window``, grown until it holds ``min_samples``),
+    so it widens where the flow is dilute and shrinks to +-``window`` as the statistics grow: the slope's noise
+    is bounded by the sample count instead of by a fixed height. Boxes whose window would reach beyond the
+    profile take no part in the maximum.
     """
     ok = np.asarray(occupied, bool)
     z, vx, pzz, dz = np.asarray(z, float)[ok], np.asarray(vx, float)[ok], np.asarray(p_zz, float)[ok], \
@@ -48,9 +73,19 @@ def reference_height(z, dz, phi, vx, p_zz, occupied, window: float = ZR_WINDOW) 
     if z.size < 3:
         return float("nan")
     grad = np.gradient(vx, z)
-    if window > 0:
+    adaptive = min_samples > 0 and samples is not None
+    counts = np.asarray(samples, float)[ok] if adaptive else None
+    if window > 0 or adaptive:
         for k in range(z.size):
-            sel = np.abs(z - z[k]) <= window + 1e-9
+            if adaptive:
+                span = sample_window(z, counts, k, window, min_samples)
+                if span is None:
+                    grad[k] = np.nan
+                    continue
+                sel = np.zeros(z.size, bool)
+                sel[span[0]:span[1] + 1] = True
+            else:
+                sel = np.abs(z - z[k]) <= window + 1e-9
             if sel.sum() < 3 or not np.sum(w[sel]) > 0:
                 continue  # too few (or massless) boxes in the window: keep the centred difference
             ww, zz, vv = w[sel], z[sel], vx[sel]
@@ -148,6 +183,20 @@ def rows_in_window(rows: dict, t_from: float = -math.inf, t_to: float = math.inf
     return np.nonzero((t0 >= t_from - tol) & (t <= t_to + tol) & (np.asarray(rows["n_samples"]) > 0))[0]
 
 
+def _merged_boxes(edges, mean: dict, span: float, decorrelation_time: float):
+    """``merge_rarefied`` of the window means: (merged edges, group, independent grain samples of each box)."""
+    samples = np.asarray(mean["count"], float) * max(float(span), decorrelation_time) / decorrelation_time
+    merged, group = merge_rarefied(edges, mean["phi"], samples)
+    return merged, group, samples
+
+
+def surface_samples(edges, mean: dict, span: float, decorrelation_time: float = DECORRELATION_TIME) -> np.ndarray:
+    """The independent grain samples of each merged box of ``surface_boxes`` (same arguments): the
+    ``samples`` of ``reference_height``'s sample-adaptive rule."""
+    _, group, samples = _merged_boxes(np.asarray(edges, float), mean, span, decorrelation_time)
+    return np.bincount(group, weights=samples, minlength=int(group.max()) + 1)
+
+
 def surface_boxes(edges, mean: dict, span: float, decorrelation_time: float = DECORRELATION_TIME):
     """The z_r inputs on merged boxes from window means of the row fields ``ROW_FIELDS`` on ``edges``:
     rarefied boxes merged (``merge_rarefied``, grain samples counted as independent every ``decorrelation_time``
@@ -155,8 +204,7 @@ def surface_boxes(edges, mean: dict, span: float, decorrelation_time: float = DE
     P_zz = P_con_zz + ρp φ<v_z v_z> − ρp φ<v_z>² (contact + kinetic, fluctuations) formed from the merged moments.
     Returns (z, dz, phi, vx, p_zz, occupied) for ``reference_height``."""
     edges = np.asarray(edges, float)
-    span = max(float(span), decorrelation_time)
-    merged, group = merge_rarefied(edges, mean["phi"], np.asarray(mean["count"], float) * span / decorrelation_time)
+    merged, group, _ = _merged_boxes(edges, mean, span, decorrelation_time)
     dz = np.diff(edges)
     m = {k: merged_means(group, dz, mean[k]) for k in ROW_FIELDS}
     phi = m["phi"]  # rho_p phi (rho_p = 1)
@@ -169,19 +217,20 @@ def surface_boxes(edges, mean: dict, span: float, decorrelation_time: float = DE
 
 def bed_surface_from_rows(rows: dict, t_from: float = -math.inf, t_to: float = math.inf,
                           window: float = ZR_WINDOW, decorrelation_time: float = DECORRELATION_TIME,
-                          min_rows: int = MIN_ROWS) -> BedSurface | None:
+                          min_rows: int = MIN_ROWS, min_samples: float = 0.0) -> BedSurface | None:
     """z_r and M* of the profile rows ``rows`` (the dict of ``RunFileWriter.profile_rows`` or
     ``RunData.onthefly_rows``: "t", "t_start", "n_samples", "edges" and ``ROW_FIELDS``) inside [t_from, t_to].
 
     The window mean of each field weights the rows by their sample counts; z_r = ``reference_height`` of
     ``surface_boxes``; M* = the same weighted mean of each row's ``load_above``, its standard error from
     ``steady_averages.mean_with_error`` of the rows (the estimator of summary.json and postprocess). None when the window holds
-    fewer than ``min_rows`` rows or z_r is not finite (no shear in the window)."""
+    fewer than ``min_rows`` rows or z_r is not finite (no shear in the window). ``min_samples`` > 0: the
+    sample-adaptive rule of ``reference_height`` (fit windows of at least +-``window`` holding that many samples)."""
     sel = rows_in_window(rows, t_from, t_to)
     if sel.size < min_rows:
         return None
     t, t0 = np.asarray(rows["t"], float)[sel], np.asarray(rows["t_start"], float)[sel]
-    z_r = _reference_height_of(rows, sel, float(t[-1] - t0[0]), window, decorrelation_time)
+    z_r = _reference_height_of(rows, sel, float(t[-1] - t0[0]), window, decorrelation_time, min_samples)
     if not math.isfinite(z_r):
         return None
     m_star, err, load = window_load(rows, z_r, t_from, t_to)
@@ -189,12 +238,14 @@ def bed_surface_from_rows(rows: dict, t_from: float = -math.inf, t_to: float = m
                       t_from=float(t0[0]), t_to=float(t[-1]))
 
 
-def _reference_height_of(rows: dict, sel: np.ndarray, span: float, window: float, decorrelation_time: float
-                         ) -> float:
+def _reference_height_of(rows: dict, sel: np.ndarray, span: float, window: float, decorrelation_time: float,
+                         min_samples: float = 0.0) -> float:
     """z_r of the rows ``sel`` (their sample-weighted mean profile over a window of length ``span``)."""
     w = np.asarray(rows["n_samples"], float)[sel]
     mean = {k: w @ np.asarray(rows[k], float)[sel] / w.sum() for k in ROW_FIELDS}
-    return reference_height(*surface_boxes(rows["edges"], mean, span, decorrelation_time), window)
+    samples = surface_samples(rows["edges"], mean, span, decorrelation_time) if min_samples > 0 else None
+    return reference_height(*surface_boxes(rows["edges"], mean, span, decorrelation_time), window, samples,
+                            min_samples)
 
 
 def z_r_jackknife(rows: dict, t_from: float = -math.inf, t_to: float = math.inf, window: float = ZR_WINDOW,

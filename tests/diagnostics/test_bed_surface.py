@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from demcouple.diagnostics.bed_surface import load_above, reference_height
+from demcouple.diagnostics.bed_surface import ZR_MIN_SAMPLES, load_above, reference_height, sample_window
 
 
 def test_reference_height_finds_the_maximum_of_pzz_dvx_dz():
@@ -30,6 +30,60 @@ def test_reference_height_finds_the_maximum_of_pzz_dvx_dz():
     # (this peak is broad: P_zz dv/dz is within 0.2 % over z* +- 0.1 d, so the holes' 1-2 % gradient errors
     # move z_r by up to 0.1 d; measured 6.225 against 6.324)
     assert abs(holes - zstar) < 0.15
+
+
+def _dilute_softplus_profile():
+    """The softplus profile of the test above over a bed that thins into the air: phi 0.5 below z = 5, then
+    0.5 exp(-(z - 5)) (saltation-like), on 0.05 d boxes up to 20 d; z* as above."""
+    edges = np.arange(0.0, 20.0 + 1e-9, 0.05)
+    z, dz = 0.5 * (edges[1:] + edges[:-1]), np.diff(edges)
+    z0, w, V = 6.0, 0.8, 3.0
+    vx = V * w * np.log1p(np.exp((z - z0) / w))
+    phi = np.where(z < 5.0, 0.5, 0.5 * np.exp(-(z - 5.0)))
+    return z, dz, phi, vx, np.exp(-z / 2.0), z0 + w * math.log((1 - w / 2) / (w / 2))
+
+
+def test_the_sample_adaptive_rule_converges_with_statistics_where_a_fixed_window_does_not():
+    """Grain samples per box S phi (S: the statistics); <v_x> of each box with the noise of its sample mean,
+    sigma = (0.7 <v_x> + 0.01)/sqrt(samples) (fluctuations scale with the mean flow: small in the bed, large in
+    the dilute layer). Over 20 noise draws the fixed ±0.25 d window puts the maximum in the noisy air (errors of
+    several d at every S below 1e5), while the adaptive rule (ZR_MIN_SAMPLES samples per fit window) lands near
+    z* and its rms error falls as S grows (measured: 0.47, 0.27, 0.25, 0.18 d at S = 1e3, 3e3, 1e4, 1e5; its
+    wide windows at small S bias it low: mean -0.45 d at 1e3)."""
+    z, dz, phi, vx, pzz, zstar = _dilute_softplus_profile()
+    occ = np.ones(z.size, bool)
+    rms = {}
+    for stats in (1e3, 1e4, 1e5):
+        samples = stats * phi
+        fixed, adaptive = [], []
+        for seed in range(20):
+            noisy = vx + np.random.default_rng(seed).normal(0.0, (0.7 * vx + 0.01) / np.sqrt(samples))
+            fixed.append(reference_height(z, dz, phi, noisy, pzz, occ) - zstar)
+            adaptive.append(reference_height(z, dz, phi, noisy, pzz, occ, 0.25, samples, ZR_MIN_SAMPLES) - zstar)
+        rms[stats] = float(np.sqrt(np.mean(np.square(adaptive))))
+        assert np.max(np.abs(adaptive)) < 1.0, stats
+        if stats < 1e5:
+            assert np.max(np.abs(fixed)) > 2.0, stats  # the scene does discriminate the two rules
+    assert rms[1e5] < rms[1e4] < rms[1e3] and rms[1e5] < 0.25
+
+
+def test_with_ample_samples_the_adaptive_rule_is_the_fixed_window():
+    """Where every ±window already holds min_samples, the adaptive windows are the fixed ones: the same z_r."""
+    z, dz, phi, vx, pzz, _ = _dilute_softplus_profile()
+    occ = np.ones(z.size, bool)
+    for window in (0.125, 0.25, 0.5):
+        fixed = reference_height(z, dz, phi, vx, pzz, occ, window)
+        assert reference_height(z, dz, phi, vx, pzz, occ, window, np.full(z.size, 1e9), 1e4) == fixed
+
+
+def test_the_sample_window_grows_until_it_holds_the_samples_and_never_past_an_end():
+    z = np.arange(10) * 0.05 + 0.025
+    samples = np.array([100, 100, 100, 1, 1, 1, 1, 1, 100, 100], float)
+    assert sample_window(z, samples, 5, 0.05, 3) == (4, 6)  # the half-width floor: one box each side
+    assert sample_window(z, samples, 5, 0.0, 1) == (5, 5)
+    assert sample_window(z, samples, 5, 0.05, 100) == (2, 8)  # grown to hold the 100 samples
+    assert sample_window(z, samples, 1, 0.05, 500) is None  # would need a box below the profile
+    assert sample_window(z, samples, 8, 0.05, 1000) is None
 
 
 def test_load_above_integrates_phi_above_z_r():

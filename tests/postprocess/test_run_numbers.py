@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from demcouple import api, open_run
-from demcouple.diagnostics.bed_surface import ZR_WINDOW, bed_surface_from_rows
+from demcouple.diagnostics.bed_surface import ZR_MIN_SAMPLES, ZR_WINDOW, bed_surface_from_rows
 from postprocess import run_numbers as rn
 from postprocess import zr_convergence as zc
 
@@ -48,11 +48,11 @@ def test_half_drift_of_a_step_series_is_the_step_over_the_mean():
 def test_convergence_table_ends_at_the_full_window_estimate(tiny_run):
     run = open_run(tiny_run)
     s, rows = run.summary, run.profile_rows
-    table = zc.convergence_table(rows, s["steady_from"], s["t_end"])
+    table = zc.convergence_table(rows, s["steady_from"], s["t_end"], adaptive=(ZR_MIN_SAMPLES, 100.0))
     assert set(table[0]) == set(zc.COLUMNS)
     for w in rn.ZR_ESTIMATORS:
         full = bed_surface_from_rows(rows, s["steady_from"], window=w)
-        mine = [r for r in table if r["window_d"] == w]
+        mine = [r for r in table if r["estimator"] == rn.estimator_name(w)]
         last_time = [r for r in mine if r["kind"] == "time"][-1]
         all_rows = [r for r in mine if r["kind"] == "samples" and r["stride"] == 1][0]
         for r in (last_time, all_rows):
@@ -63,6 +63,15 @@ def test_convergence_table_ends_at_the_full_window_estimate(tiny_run):
         for r in mine:
             if r["kind"] == "samples":  # every k-th row of the window (thinned before the window is cut)
                 assert r["n_rows"] <= -(-len(rows["t"]) // r["stride"]) and r["n_rows"] <= n_all
+    for n in (ZR_MIN_SAMPLES, 100.0):  # this tiny run holds too few samples for the first: no z_r, NaN
+        adaptive = [r for r in table if r["estimator"] == zc.adaptive_name(n)]
+        full = bed_surface_from_rows(rows, s["steady_from"], min_samples=n)
+        assert len(adaptive) == len(zc.FRACTIONS) + len(zc.STRIDES)
+        if full is None:
+            assert math.isnan(adaptive[-1]["z_r"]) and math.isnan(adaptive[-1]["M_star"])
+        else:
+            assert adaptive[-1]["z_r"] == full.z_r and adaptive[-1]["M_star"] == full.M_star
+    assert math.isfinite([r for r in table if r["estimator"] == "zr_n100"][-1]["z_r"])
     sp = zc.spread(table)
     assert sp["z_r_min"] <= s["z_r"] <= sp["z_r_max"] and sp["M_star_min"] <= s["M_star"] <= sp["M_star_max"]
 
