@@ -6,7 +6,8 @@ finished are skipped without a cluster; the others go to Dask: a local cluster b
 core, one thread each, so Numba kernels do not fight), or the scheduler at ``scheduler`` ("tcp://host:port", any
 cluster Dask runs on; the workers must see OUT and the bed cache on a shared file system). One ``prepare_bed`` task
 per distinct ``bed.bed_key`` runs first, the points of that bed after it (the bed cache is written atomically, so
-the points then read it instead of settling it again). A worker that dies mid-point has its point rescheduled by
+the points then read it instead of settling it again). Among the points ready to run, one listed earlier in the
+sweep starts first (a Dask priority: a campaign stopped midway has its first-listed points). A worker that dies mid-point has its point rescheduled by
 Dask on another worker, where it resumes from its checkpoint (or starts afresh when it had none); a point that
 fails is reported with its reason and stops nothing else. With ``[sweep] continue_along`` a point of a series is
 submitted with its predecessor's task as an argument, so that Dask starts it only once that one has finished (a
@@ -355,11 +356,16 @@ def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: i
 
             beds: dict[str, Any] = {}
             client.subscribe_topic(tasks.EVENT_TOPIC, on_event)
-            for name in todo:
+            # Dask runs ready tasks in priority order, and without one in no order we control (a measured
+            # 1-worker sweep ran its 6 points as 1, 5, 6, 3, 2, 4): a point listed earlier goes first, a bed
+            # with the priority of its first point
+            priority = {n: len(order) - k for k, n in enumerate(order)}
+            for name in sorted(todo, key=lambda n: -priority[n]):
                 group = None if points[name].previous else _bed_group(points[name].scene)  # a series' later
                 if group is not None and group not in beds:  # points start from their predecessor, not a bed
                     beds[group] = client.submit(tasks.prepare_bed, points[name].scene.to_toml(), group,
-                                                key=f"sweep-bed-{group}-{token}", pure=False)
+                                                key=f"sweep-bed-{group}-{token}", pure=False,
+                                                priority=priority[name])
                     beds[group].add_done_callback(lambda _f, g=group: prog.bed_ended(g))
             submitted: dict[str, Any] = {}
             for name in sorted(todo, key=lambda n: _series_depth(points, n)):  # a predecessor before its next
@@ -373,7 +379,7 @@ def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: i
                                                         if previous in result.failed else None)
                 fut = client.submit(tasks.run_point, name, str(points_dir / name), points[name].scene.to_toml(),
                                     beds.get(group), str(running_dir), token, from_run, after,
-                                    key=f"sweep-point-{name}-{token}", pure=False)
+                                    key=f"sweep-point-{name}-{token}", pure=False, priority=priority[name])
                 futures[fut] = name
                 submitted[name] = fut
             prog.report(force=True)

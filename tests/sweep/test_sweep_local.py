@@ -148,3 +148,16 @@ def test_a_restore_only_sweep_over_some_points_leaves_the_failure_row_of_another
     assert r.returncode in (0, 3), (r.stdout, r.stderr)
     rows = {row["point"]: row for row in read_csv(out / "sweep.csv")}
     assert rows["Theta=0.5"]["status"] == "failed" and rows["Theta=0.5"]["reason"] == "overlap too large"
+
+
+@pytest.mark.slow
+def test_points_start_in_the_order_the_sweep_lists_them(tmp_path, write_sweep):
+    """One worker, five points listed out of numeric order: they start in the listed order (a Dask priority;
+    without it a measured sweep of six ran them as 1, 5, 6, 3, 2, 4), so a campaign stopped midway has run
+    its first-listed points."""
+    thetas = [0.3, 0.1, 0.25, 0.15, 0.2]
+    out = tmp_path / "sweep"
+    r = cli("sweep", write_sweep(grid={"physics.Theta": thetas}), "--out", out, "--workers", "1", "--no-analysis")
+    assert r.returncode == 0, (r.stdout, r.stderr)
+    started = sorted(thetas, key=lambda t: (out / "points" / f"Theta={t}" / "scene.resolved.toml").stat().st_mtime_ns)
+    assert started == thetas
