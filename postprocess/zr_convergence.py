@@ -17,7 +17,8 @@ Beside the fixed windows, the sample-adaptive rule (``adaptive``: ``reference_he
 ``zr_n<N>``): a fit window of at least ±``ZR_WINDOW`` grown until it holds N independent grain samples, so that it
 is wide where the flow is dilute and shrinks as the statistics grow. On 1181 d of aeolian saltation a fixed
 ±0.25 d window put z_r at 11.6 d on half of a 50-row window and at 9.7 d on all of it; the adaptive rule stays
-within 9.3–9.9 d from 20 % of the window on (docs/results/paper/README.md, "z_r convergence").
+within 9.3–9.9 d from 20 % of the window on; with few samples (100–400 d slabs) its wide windows in the dilute
+layer beside narrow ones below pull z_r down (docs/results/paper/README.md, "z_r on the paper's slab").
 """
 from __future__ import annotations
 

@@ -7,8 +7,8 @@ core, one thread each, so Numba kernels do not fight), or the scheduler at ``sch
 cluster Dask runs on; the workers must see OUT and the bed cache on a shared file system). One ``prepare_bed`` task
 per distinct ``bed.bed_key`` runs first, the points of that bed after it (the bed cache is written atomically, so
 the points then read it instead of settling it again). Among the points ready to run, one listed earlier in the
-sweep starts first (a Dask priority: a campaign stopped midway has its first-listed points). A worker that dies mid-point has its point rescheduled by
-Dask on another worker, where it resumes from its checkpoint (or starts afresh when it had none); a point that
+sweep starts first (a Dask priority: a campaign stopped midway has its first-listed points). A worker that dies
+mid-point has its point rescheduled by Dask on another worker, where it resumes from its checkpoint (or starts afresh when it had none); a point that
 fails is reported with its reason and stops nothing else. With ``[sweep] continue_along`` a point of a series is
 submitted with its predecessor's task as an argument, so that Dask starts it only once that one has finished (a
 predecessor that failed or was interrupted leaves it not run); it starts from the predecessor's folder
@@ -32,9 +32,9 @@ import sys
 import threading
 import time
 import uuid
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from collections.abc import Iterable
 from typing import Any, TextIO
 
 from demcouple.sweep import archive as archive_files
