@@ -50,7 +50,10 @@ def main(argv=None) -> int:
             print(f"{label:70s} skipped (no run.h5, summary or profile rows)")
             continue
         (z0, m0), (z1, m1) = got["main"], got["adaptive"]
-        change = "identical" if (z0, m0) == (z1, m1) else (f"{100 * (m1 / m0 - 1):+.1f} %" if m0 else "")
+        if not all(math.isfinite(v) for v in (z0, m0, z1, m1)):
+            change = "no z_r under a rule (too few samples or rows)"
+        else:
+            change = "identical" if (z0, m0) == (z1, m1) else (f"{100 * (m1 / m0 - 1):+.1f} %" if m0 else "")
         print(f"{label:70s} {z0:9.2f} {m0:8.4f} {z1:9.2f} {m1:8.4f}  {change}")
     return 0
 
