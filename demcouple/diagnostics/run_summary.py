@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 
-from demcouple.diagnostics.bed_surface import (ROW_FIELDS, bed_surface_from_rows,  # noqa: F401 (ROW_FIELDS: callers)
-                                              z_r_jackknife)
+from demcouple.diagnostics.bed_surface import (ROW_FIELDS, ZR_MIN_SAMPLES,  # noqa: F401 (ROW_FIELDS: callers)
+                                              bed_surface_from_rows, z_r_jackknife)
 from demcouple.diagnostics.energy_balance import energy_balance_residual
 from demcouple.diagnostics.steady_averages import detect_steady_state, hold_steady_state, mean_with_error
 
@@ -95,6 +95,11 @@ def bed_surface_from_profiles(out: dict, rows: dict | None, t_from: float) -> No
     out["z_r"] = z_r
     # z_r's own statistical error, and M*'s with it (the block error above holds z_r fixed): bed_surface.py
     out["z_r_err"], out["M_star_err_zr"] = z_r_jackknife(rows, t_from)
+    # the sample-adaptive rule beside the main one (issue 14 item 2): kept with the run, since archives keep
+    # summaries and not run.h5 (docs/results/paper/README.md, "z_r on the paper's slab")
+    adaptive = bed_surface_from_rows(rows, t_from, min_samples=ZR_MIN_SAMPLES)
+    out["z_r_adaptive"], out["M_star_adaptive"] = (adaptive.z_r, adaptive.M_star) if adaptive else \
+        (float("nan"), float("nan"))
     out["bed_surface_criterion"] = ("z_r = height of the maximum of P_zz d<v_x>/dz (paper, supplement) of the "
                                     f"on-the-fly profiles over t >= {t_from:.4g}; M* = integral of phi above "
                                     "z_r; M_star_provisional: grains above the provisional z_bed (time series)")
@@ -125,6 +130,7 @@ def run_summary(scene, series: dict, rows: dict | None, steady: SteadyStateTrack
            "bed_surface_criterion": "provisional: z_bed = highest fluid-cell top with phi >= 0.5 max(phi); "
                                     "M counts mobile grains whose centre is above z_bed",
            "z_r": float("nan"), "z_r_err": float("nan"), "M_star_err_zr": float("nan"),
+           "z_r_adaptive": float("nan"), "M_star_adaptive": float("nan"),
            "wall_seconds": facts["wall_seconds"], "dem_seconds": facts["dem_seconds"],
            "fluid_seconds": facts["fluid_seconds"], "coupling_seconds": facts["coupling_seconds"],
            "code_version": facts["code_version"],
@@ -168,6 +174,11 @@ def run_summary(scene, series: dict, rows: dict | None, steady: SteadyStateTrack
         reasons["z_r_err"] = reasons["M_star_err_zr"] = (
             "the delete-one-block jackknife of z_r found no z_r in a window with one block of the profile rows "
             "left out, or the window holds too few rows (run longer)")
+    if not math.isfinite(out["z_r_adaptive"]):
+        reasons["z_r_adaptive"] = reasons["M_star_adaptive"] = (
+            "z_r not determined" if not math.isfinite(out["z_r"]) else
+            f"the sample-adaptive z_r rule found no fit window holding {ZR_MIN_SAMPLES:.0f} grain samples near the "
+            "maximum (too few profile rows or grains: run longer or on a longer slab)")
     # paper Eq. (2): Q* cos(alpha)/2 = D^c* + D^d*, from every-step sums; the formula postprocess uses too
     out["energy_balance_residual"] = energy_balance_residual(out["Q_star"], out["D_c_star"], out["D_d_star"],
                                                              ph.slope_deg)

@@ -125,6 +125,15 @@ def test_summary_M_star_and_z_r_are_those_of_analyze(tmp_path):
     assert tj["bed_surface_source"] == "profiles_onthefly"
     assert tj["z_r_onthefly"] == tj["z_r"] and math.isfinite(tj["z_r_snapshots"])
     assert "M_star_provisional" in summary
+    # the sample-adaptive rule's z_r and M* beside the main one: the same function of the same rows
+    from demcouple import open_run
+    from demcouple.diagnostics.bed_surface import bed_surface_from_rows
+
+    adaptive = bed_surface_from_rows(open_run(run).profile_rows, summary["steady_from"], min_samples=ZR_MIN_SAMPLES)
+    if adaptive is None:  # a 20 d slab over 24 time units may hold too few samples: null with its reason
+        assert summary["z_r_adaptive"] is None and "z_r_adaptive" in summary["null_reasons"]
+    else:
+        assert (summary["z_r_adaptive"], summary["M_star_adaptive"]) == (adaptive.z_r, adaptive.M_star)
 
 
 def test_merge_rarefied_matches_the_postprocess_binning_rule():
@@ -169,3 +178,32 @@ def test_merge_rarefied_caps_merged_boxes_at_max_height():
     assert np.diff(merged).max() <= 0.4 + 1e-12 and group[-1] == merged.size - 2
     merged, _ = merge_rarefied(edges, phi, samples, 0.1, 100, max_height=0.7)
     np.testing.assert_allclose(merged, [0, 0.1, 0.2, 0.3, 0.4, 0.5, 1.2, 1.9, 2.0])  # 1.2-2.0 would be 0.8 d: no join
+
+
+def _synthetic_rows(grains_per_box: float, n_rows: int = 20):
+    """Profile rows of the dilute softplus profile (``_dilute_softplus_profile``), noise-free, on 0.05 d boxes
+    (0.5 time units each): ``count`` grains per box ∝ phi; P_zz all contact (no kinetic part)."""
+    z, dz, phi, vx, pzz, _ = _dilute_softplus_profile()
+    edges = np.append(z - dz / 2, z[-1] + dz[-1] / 2)
+    one = {"count": grains_per_box * phi / 0.5, "phi": phi, "rho_phi_vx": phi * vx, "rho_phi_vz": 0 * phi,
+           "rho_phi_vzvz": 0 * phi, "P_con_zz": pzz}
+    rows = {k: np.tile(v, (n_rows, 1)) for k, v in one.items()}
+    rows.update(t=0.5 * np.arange(1, n_rows + 1), t_start=0.5 * np.arange(n_rows), n_samples=np.full(n_rows, 10),
+                edges=edges)
+    return rows
+
+
+def test_summary_carries_the_adaptive_rule_beside_the_main_one():
+    """summary.json's z_r_adaptive / M_star_adaptive: the sample-adaptive rule on the same rows; where every
+    window is rich in samples it is the main rule's z_r, where none can gather ZR_MIN_SAMPLES it is NaN (null
+    with a reason in summary.json)."""
+    from demcouple.diagnostics.run_summary import bed_surface_from_profiles
+
+    for grains, same in ((1e5, True), (1e-3, False)):
+        out = {"M_star": 0.0, "M_star_err": 0.0}
+        bed_surface_from_profiles(out, _synthetic_rows(grains), 0.0)
+        assert math.isfinite(out["z_r"])
+        if same:
+            assert (out["z_r_adaptive"], out["M_star_adaptive"]) == (out["z_r"], out["M_star"])
+        else:
+            assert math.isnan(out["z_r_adaptive"]) and math.isnan(out["M_star_adaptive"])

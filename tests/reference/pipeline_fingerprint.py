@@ -70,6 +70,8 @@ def fingerprint(run_dir: Path) -> dict:
 ADDED_SUMMARY_KEYS = {
     "z_r_err": "2026-12-24, z_r's jackknife error (diagnostics/bed_surface.z_r_jackknife)",
     "M_star_err_zr": "2026-12-24, M*'s jackknife error with z_r re-estimated",
+    "z_r_adaptive": "2026-12-25, z_r of the sample-adaptive rule (diagnostics/bed_surface, ZR_MIN_SAMPLES)",
+    "M_star_adaptive": "2026-12-25, M* above z_r_adaptive",
 }
 
 
