@@ -6,8 +6,9 @@ finished are skipped without a cluster; the others go to Dask: a local cluster b
 core, one thread each, so Numba kernels do not fight), or the scheduler at ``scheduler`` ("tcp://host:port", any
 cluster Dask runs on; the workers must see OUT and the bed cache on a shared file system). One ``prepare_bed`` task
 per distinct ``bed.bed_key`` runs first, the points of that bed after it (the bed cache is written atomically, so
-the points then read it instead of settling it again). Among the points ready to run, one listed earlier in the
-sweep starts first (a Dask priority: a campaign stopped midway has its first-listed points). A worker that dies
+the points then read it instead of settling it again). Each worker runs the points Dask gives it in the order the
+sweep lists them (a Dask priority; Dask picks the worker, e.g. the one holding the point's bed), so a campaign
+stopped midway has run the first-listed points of each bed. A worker that dies
 mid-point has its point rescheduled by Dask on another worker, where it resumes from its checkpoint (or starts afresh when it had none); a point that
 fails is reported with its reason and stops nothing else. With ``[sweep] continue_along`` a point of a series is
 submitted with its predecessor's task as an argument, so that Dask starts it only once that one has finished (a
@@ -356,7 +357,7 @@ def run_sweep(sweep: Sweep, out_dir, *, scheduler: str | None = None, workers: i
 
             beds: dict[str, Any] = {}
             client.subscribe_topic(tasks.EVENT_TOPIC, on_event)
-            # Dask runs ready tasks in priority order, and without one in no order we control (a measured
+            # a worker runs its ready tasks in priority order, and without one in no order we control (a measured
             # 1-worker sweep ran its 6 points as 1, 5, 6, 3, 2, 4): a point listed earlier goes first, a bed
             # with the priority of its first point
             priority = {n: len(order) - k for k, n in enumerate(order)}
