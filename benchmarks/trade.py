@@ -90,8 +90,8 @@ FULL = Profile(
            "profile_every": [0, 1, 20, 100],                   # DEM steps; the example's (fluvial 5, aeolian 45) is the baseline, 0 = off
            "dims": [{"domain.dims": "3d", "domain.width": 4.0}],
            "openfoam": [500, 100, 20],                         # its coupling interval [DEM steps], listed
-                                                               # cheapest first (0.26 s a solve, 1D column): each
-                                                               # worker runs earlier-listed points first
+                                                               # cheapest first (0.26 s a solve, 1D column): the
+                                                               # sweep prefers earlier-listed points
            "preset": ["fast", "balanced", "accurate"],
            "switch": ["added_mass", "outputs_off"]},
     seeds=4,

@@ -6,10 +6,10 @@ finished are skipped without a cluster; the others go to Dask: a local cluster b
 core, one thread each, so Numba kernels do not fight), or the scheduler at ``scheduler`` ("tcp://host:port", any
 cluster Dask runs on; the workers must see OUT and the bed cache on a shared file system). One ``prepare_bed`` task
 per distinct ``bed.bed_key`` runs first, the points of that bed after it (the bed cache is written atomically, so
-the points then read it instead of settling it again). Each worker runs the points Dask gives it in the order the
-sweep lists them (a Dask priority; Dask picks the worker, e.g. the one holding the point's bed), so a campaign
-stopped midway has run the first-listed points of each bed. A worker that dies
-mid-point has its point rescheduled by Dask on another worker, where it resumes from its checkpoint (or starts afresh when it had none); a point that
+the points then read it instead of settling it again). Points carry a Dask priority in the order the sweep lists
+them: one worker runs them in that order; with several, Dask's placement and work stealing interleave them, so
+the order is a preference (docs/sweeps.md). A worker that dies mid-point has its point rescheduled by Dask on
+another worker, where it resumes from its checkpoint (or starts afresh when it had none); a point that
 fails is reported with its reason and stops nothing else. With ``[sweep] continue_along`` a point of a series is
 submitted with its predecessor's task as an argument, so that Dask starts it only once that one has finished (a
 predecessor that failed or was interrupted leaves it not run); it starts from the predecessor's folder
