@@ -23,8 +23,9 @@ from demcouple import open_run  # noqa: E402
 from demcouple.diagnostics.bed_surface import ZR_MIN_SAMPLES, bed_surface_from_rows  # noqa: E402
 
 
-def compare(run_dir: Path) -> dict | None:
-    """{"main": (z_r, M*), "adaptive": (z_r, M*)} of one run folder; None without run.h5, summary or rows."""
+def compare(run_dir: Path, min_samples: float = ZR_MIN_SAMPLES) -> dict | None:
+    """{"main": (z_r, M*), "adaptive": (z_r, M*)} of one run folder (the adaptive rule with ``min_samples``);
+    None without run.h5, summary or rows."""
     if not (run_dir / "run.h5").exists():
         return None
     run = open_run(run_dir)
@@ -32,8 +33,8 @@ def compare(run_dir: Path) -> dict | None:
     if not summary or rows is None or summary.get("steady_from") is None:
         return None
     out = {}
-    for name, min_samples in (("main", 0.0), ("adaptive", ZR_MIN_SAMPLES)):
-        surface = bed_surface_from_rows(rows, summary["steady_from"], min_samples=min_samples)
+    for name, n in (("main", 0.0), ("adaptive", min_samples)):
+        surface = bed_surface_from_rows(rows, summary["steady_from"], min_samples=n)
         out[name] = (surface.z_r, surface.M_star) if surface else (math.nan, math.nan)
     return out
 

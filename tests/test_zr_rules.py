@@ -22,14 +22,17 @@ def tiny_run(make_scene, tmp_path_factory):
 
 
 def test_the_main_rule_is_the_summary_and_the_adaptive_one_is_bed_surface_with_min_samples(tiny_run):
-    got = zr_rules.compare(tiny_run)
     run = open_run(tiny_run)
-    assert got["main"] == (run.summary["z_r"], run.summary["M_star"])
-    adaptive = bed_surface_from_rows(run.profile_rows, run.summary["steady_from"], min_samples=ZR_MIN_SAMPLES)
-    if adaptive is None:  # too few samples in this tiny run for 1e4 per window: no z_r
-        assert all(math.isnan(v) for v in got["adaptive"])
-    else:
-        assert got["adaptive"] == (adaptive.z_r, adaptive.M_star)
+    # this tiny run holds too few samples for ZR_MIN_SAMPLES (no z_r: NaN) but enough for 100 per window
+    for n in (ZR_MIN_SAMPLES, 100.0):
+        got = zr_rules.compare(tiny_run, n)
+        assert got["main"] == (run.summary["z_r"], run.summary["M_star"])
+        adaptive = bed_surface_from_rows(run.profile_rows, run.summary["steady_from"], min_samples=n)
+        if adaptive is None:
+            assert all(math.isnan(v) for v in got["adaptive"])
+        else:
+            assert got["adaptive"] == (adaptive.z_r, adaptive.M_star)
+    assert all(math.isfinite(v) for v in zr_rules.compare(tiny_run, 100.0)["adaptive"])
 
 
 def test_a_folder_without_run_h5_is_listed_as_skipped(tiny_run, tmp_path, capsys):
