@@ -26,7 +26,9 @@ c_M (Fig. 1).
 Systematic error of the z_r estimator: rows may carry ``M_star@<est>`` (and ``Q_star@<est>``) columns, M* with
 z_r from another estimator; everything is refitted per estimator and every fitted number gets ``sys_low``,
 ``sys_high`` (min and max of its value over the estimators, the main one, summary.json's M*, included) and
-``sys_by_estimator``.
+``sys_by_estimator``. An estimator refits a group only where all of the group's runs carry it, and enters the
+global numbers' range only where it refitted every group (an estimator added after some runs' run.h5 were gone
+would otherwise be a fit over other runs).
 """
 from __future__ import annotations
 
@@ -195,8 +197,9 @@ def fit_paper(rows: Sequence[dict], level: float = 0.95, drop_unsteady: bool = F
         (``n_no_error``).
 
     Rows without finite s, Ga, alpha_deg, Theta, M*, Q* cannot enter a least-squares fit: they are left out of
-    every fit and counted in ``n_nonfinite`` (per estimator: a row whose ``M_star@<est>`` is empty is left out of
-    that estimator's refit only).
+    every fit and counted in ``n_nonfinite``. Per estimator: a group refits with ``M_star@<est>`` only when every
+    one of its runs fitted under the main estimator carries a finite one (``_complete_groups``), and the global
+    numbers take an estimator into their sys range only when it fitted every group the main one did (``_global``).
     """
     if weights not in WEIGHTS:
         raise ValueError(f"fit_paper: weights = {weights!r}; use one of {', '.join(WEIGHTS)}")
@@ -207,7 +210,11 @@ def fit_paper(rows: Sequence[dict], level: float = 0.95, drop_unsteady: bool = F
     nonfinite = sorted(str(r.get("point", "")) for r in used
                        if not _finite(*(r.get(k, float("nan")) for k in _REQUIRED)))
     estimators = _estimators(used)
-    fits = {e: _fit_once(used, e, level, min_runs, weighted) for e in estimators}
+    fits = {MAIN_ESTIMATOR: _fit_once(used, MAIN_ESTIMATOR, level, min_runs, weighted)}
+    partial = {}  # estimator -> {group key: (runs with its M*, runs fitted under the main one)}
+    for e in estimators[1:]:
+        rows_e, partial[e] = _complete_groups(used, e, weighted)
+        fits[e] = _fit_once(rows_e, e, level, min_runs, weighted)
     no_error = sorted(str(r.get("point", "")) for r in used if weighted and str(r.get("point", "")) not in nonfinite
                       and not _errors_ok(r, MAIN_ESTIMATOR))
     main = fits[MAIN_ESTIMATOR]
@@ -221,7 +228,7 @@ def fit_paper(rows: Sequence[dict], level: float = 0.95, drop_unsteady: bool = F
                       for e in estimators}
             entry[name] = _number(g["fits"][name], by_est)
         groups.append(entry)
-    rms_by_est = {e: fits[e]["collapse"][0] for e in estimators}
+    rms_by_est = {e: _global(fits, e, "collapse") for e in estimators}
     finite_rms = [v for v in rms_by_est.values() if math.isfinite(v)]
     skipped = [f"{group_label(*k)} ({why})" for k, why in sorted(main["skipped"].items())]
     drift_bad = sorted(str(r.get("point", "")) for r in used if r.get("drift_ok") is False)
@@ -231,8 +238,8 @@ def fit_paper(rows: Sequence[dict], level: float = 0.95, drop_unsteady: bool = F
         "weights": weights,
         "estimators": estimators,
         "groups": groups,
-        "c_M": _number(main["c_M"], {e: fits[e]["c_M"].value for e in estimators}),
-        "mu_b": _number(main["mu_b"], {e: fits[e]["mu_b"].value for e in estimators}),
+        "c_M": _number(main["c_M"], {e: _global(fits, e, "c_M") for e in estimators}),
+        "mu_b": _number(main["mu_b"], {e: _global(fits, e, "mu_b") for e in estimators}),
         "collapse_rms_log": main["collapse"][0],
         "collapse_n_runs": main["collapse"][1],
         "collapse_rms_log_sys_low": min(finite_rms) if finite_rms else None,
@@ -250,11 +257,35 @@ def fit_paper(rows: Sequence[dict], level: float = 0.95, drop_unsteady: bool = F
         "no_error_points": no_error,
         "drift_not_ok_points": drift_bad,
         "skipped_groups": skipped,
-        "notes": _notes(skipped, drop_unsteady, unsteady, nonfinite, estimators, fits, weighted, no_error),
+        "notes": _notes(skipped, drop_unsteady, unsteady, nonfinite, estimators, fits, weighted, no_error, partial),
     }
 
 
-def _notes(skipped, drop_unsteady, unsteady, nonfinite, estimators, fits, weighted, no_error) -> list[str]:
+def _complete_groups(rows: Sequence[dict], estimator: str, weighted: bool) -> tuple[list[dict], dict]:
+    """The rows of the groups in which every run fitted under the main estimator has a finite M_star@<estimator>,
+    and {group key: (runs with it, runs fitted)} of the others. A refit on part of a group's runs would mix the
+    estimator's effect with that of the runs left out (e.g. an estimator added after some runs' run.h5 were gone),
+    so such a group keeps the main estimator's numbers only and leaves this estimator out of its sys range."""
+    main, _ = _series_of(rows, MAIN_ESTIMATOR, weighted)
+    mine, _ = _series_of(rows, estimator, weighted)
+    partial = {k: (len(mine.get(k, [])), len(runs)) for k, runs in main.items() if len(mine.get(k, [])) < len(runs)}
+    key = lambda r: (round(float(r["s"]), 9), round(float(r["Ga"]), 9), round(float(r["alpha_deg"]), 9))  # noqa
+    return [r for r in rows if not (_finite(r.get("s"), r.get("Ga"), r.get("alpha_deg")) and key(r) in partial)], \
+        partial
+
+
+def _global(fits: dict, estimator: str, name: str) -> float:
+    """A global number (c_M, mu_b, or the collapse's rms) under ``estimator``; NaN, so outside the sys range, when
+    that estimator's fit holds fewer groups than the main one's (a global fit over other groups is not the same
+    number under another z_r rule)."""
+    fit = fits[estimator]
+    if set(fit["groups"]) != set(fits[MAIN_ESTIMATOR]["groups"]):
+        return float("nan")
+    return fit["collapse"][0] if name == "collapse" else fit[name].value
+
+
+def _notes(skipped, drop_unsteady, unsteady, nonfinite, estimators, fits, weighted, no_error,
+           partial=None) -> list[str]:
     notes = [
         ("weights: errors. Weighted least squares, 1/M_star_err^2 for Theta_t and mu_b, for vx_t and c_M the "
          "effective variance 1/(sigma_Q*^2 + (dQ*/dM*)^2 sigma_M*^2) (slope from the unweighted Eq. (1) fit, the "
@@ -299,10 +330,16 @@ def _notes(skipped, drop_unsteady, unsteady, nonfinite, estimators, fits, weight
         notes.append(f"{len(nonfinite)} runs without finite Theta, M*, Q* (or s, Ga, alpha_deg) left out: "
                      + ", ".join(nonfinite))
     for e in estimators[1:]:
+        gaps = (partial or {}).get(e, {})
+        if gaps:
+            notes.append(f"estimator {e}: not every run of groups " + ", ".join(
+                f"{group_label(*k)} ({n} of {m})" for k, (n, m) in sorted(gaps.items()))
+                + f" carries M_star@{e}; those groups are not refitted with it (their sys range leaves {e} out)")
         lost = sorted(set(fits[MAIN_ESTIMATOR]["groups"]) - set(fits[e]["groups"]))
         if lost:
             notes.append(f"estimator {e}: groups " + ", ".join(group_label(*k) for k in lost)
-                         + f" have fewer than the needed runs with M_star@{e}; their sys range leaves {e} out")
+                         + f" not fitted with M_star@{e}; their sys range leaves {e} out, and so does that of "
+                         "the global c_M, mu_b and collapse_rms_log")
     return notes
 
 

@@ -19,7 +19,10 @@ averaging window (t >= ``steady_from``, the summary's own), plus what the issue 
 * **M* under other reasonable z_r estimators** (issue item 2, carried as a systematic error in the fits):
   ``M_star@zr_w<W>`` = M* with z_r from the same rows and window but the local line fit of d<v_x>/dz over ±W d
   (``ZR_ESTIMATORS``; W = 0 is the raw centred difference), and ``z_r@zr_w<W>`` its z_r. The main estimator
-  (W = ``ZR_WINDOW``, 0.25 d) is summary.json's M* itself;
+  (W = ``ZR_WINDOW``, 0.25 d) is summary.json's M* itself. Beside them the sample-adaptive rule
+  (``ZR_ADAPTIVE``, ``M_star@zr_n<N>``: each box's fit window grown from ±``ZR_WINDOW`` until it holds N
+  independent grain samples, ``reference_height``'s ``min_samples``; summary.json's ``M_star_adaptive``), the one
+  that converges in dilute saltation on the paper's slab (docs/results/paper/README.md, "z_r on the paper's slab");
 * **the terms of the load law at z_r** (issue item 4, ``bed_friction``): ``mu_zr`` ± ``mu_zr_err`` = −P_zx/P_zz at
   summary.json's z_r, ``P_zz_zr`` (≈ M*: the weight above z_r), ``shear_zr`` = −P_zx(z_r), ``Theta_f_zr`` = Θ −
   shear_zr (the fluid shear left at the bed; α = 0 only), and ``mu_zr@<estimator>`` at each estimator's z_r.
@@ -33,7 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from demcouple.diagnostics.bed_surface import ZR_WINDOW, bed_surface_from_rows, window_load, z_r_jackknife
+from demcouple.diagnostics.bed_surface import (ZR_MIN_SAMPLES, ZR_WINDOW, bed_surface_from_rows, window_load,
+                                               z_r_jackknife)
 from demcouple.diagnostics.steady_averages import mean_with_error
 from demcouple.io.run_folder import open_run
 
@@ -41,6 +45,8 @@ from .bed_friction import bed_friction, fluid_shear_at_bed
 
 # half-widths [d] of the d<v_x>/dz line fit of the alternative z_r estimators (0: raw centred differences)
 ZR_ESTIMATORS = (0.0, 0.125, 0.25, 0.5)
+# grain samples per fit window of the sample-adaptive estimators (least half-width ZR_WINDOW)
+ZR_ADAPTIVE = (ZR_MIN_SAMPLES,)
 DRIFT_SIGMAS = 2.0  # |drift| within this many sigma: the window is long enough
 DRIFT_M_RULE = "fixed_z_r"  # drift_M_rule of a row whose drift_M holds z_r fixed (module docstring)
 
@@ -48,6 +54,11 @@ DRIFT_M_RULE = "fixed_z_r"  # drift_M_rule of a row whose drift_M holds z_r fixe
 def estimator_name(window: float) -> str:
     """Column suffix of a z_r estimator: ``zr_w0.25`` for a ±0.25 d line fit."""
     return f"zr_w{window:g}"
+
+
+def adaptive_name(min_samples: float) -> str:
+    """Column suffix of the sample-adaptive rule with ``min_samples`` grain samples per fit window: ``zr_n10000``."""
+    return f"zr_n{min_samples:.0f}"
 
 
 def _half_means(t: np.ndarray, x: np.ndarray, t_from: float, t_to: float) -> tuple[float, float, float, float]:
@@ -68,8 +79,10 @@ def _drift(m1: float, e1: float, m2: float, e2: float, mean: float) -> tuple[flo
     return (m2 - m1) / mean, math.hypot(e1, e2) / abs(mean)
 
 
-def run_numbers(run_dir: str | Path, group: str = "", estimators: tuple[float, ...] = ZR_ESTIMATORS) -> dict:
-    """The row of ``run_dir`` (a finished run folder; ``group`` labels its (s, Ga, slope) series)."""
+def run_numbers(run_dir: str | Path, group: str = "", estimators: tuple[float, ...] = ZR_ESTIMATORS,
+                adaptive: tuple[float, ...] = ZR_ADAPTIVE) -> dict:
+    """The row of ``run_dir`` (a finished run folder; ``group`` labels its (s, Ga, slope) series): the fixed-window
+    estimators ``estimators`` (half-widths [d]) and the sample-adaptive ones ``adaptive`` (grain samples)."""
     run = open_run(run_dir)
     s = run.summary
     ph = run.scene.physics
@@ -102,9 +115,9 @@ def run_numbers(run_dir: str | Path, group: str = "", estimators: tuple[float, .
             row["z_r_err"], row["M_star_err_zr"] = (_number(s.get(k)) for k in ("z_r_err", "M_star_err_zr"))
         else:
             row["z_r_err"], row["M_star_err_zr"] = z_r_jackknife(rows, t_from)
-        for w in estimators:
-            name = estimator_name(w)
-            surface = bed_surface_from_rows(rows, t_from, window=w)
+        for name, w, n in ([(estimator_name(w), w, 0.0) for w in estimators]
+                           + [(adaptive_name(n), ZR_WINDOW, n) for n in adaptive]):
+            surface = bed_surface_from_rows(rows, t_from, window=w, min_samples=n)
             row[f"M_star@{name}"] = surface.M_star if surface else float("nan")
             row[f"z_r@{name}"] = surface.z_r if surface else float("nan")
             at = bed_friction(rows, row[f"z_r@{name}"], t_from)
@@ -125,4 +138,5 @@ def run_numbers(run_dir: str | Path, group: str = "", estimators: tuple[float, .
     return row
 
 
-__all__ = ["DRIFT_SIGMAS", "ZR_ESTIMATORS", "ZR_WINDOW", "estimator_name", "run_numbers"]
+__all__ = ["DRIFT_SIGMAS", "ZR_ADAPTIVE", "ZR_ESTIMATORS", "ZR_WINDOW", "adaptive_name", "estimator_name",
+           "run_numbers"]

@@ -26,8 +26,8 @@ import math
 
 import numpy as np
 
-from demcouple.diagnostics.bed_surface import ZR_MIN_SAMPLES, ZR_WINDOW, bed_surface_from_rows, rows_in_window
-from postprocess.run_numbers import ZR_ESTIMATORS, estimator_name
+from demcouple.diagnostics.bed_surface import ZR_WINDOW, bed_surface_from_rows, rows_in_window
+from postprocess.run_numbers import ZR_ADAPTIVE, ZR_ESTIMATORS, adaptive_name, estimator_name
 
 FRACTIONS = (0.05, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0)
 STRIDES = (32, 16, 8, 4, 2, 1)
@@ -44,11 +44,6 @@ def _thinned(rows: dict, stride: int) -> dict:
     return out
 
 
-def adaptive_name(min_samples: float) -> str:
-    """The column name of the sample-adaptive rule with ``min_samples`` grain samples per fit window."""
-    return f"zr_n{min_samples:.0f}"
-
-
 def _entry(kind, w, rows, t_from, t_to, stride, min_samples: float = 0.0) -> dict:
     surface = bed_surface_from_rows(rows, t_from, t_to, window=w, min_samples=min_samples)
     sel = rows_in_window(rows, t_from, t_to)  # the rows bed_surface_from_rows averages
@@ -61,7 +56,7 @@ def _entry(kind, w, rows, t_from, t_to, stride, min_samples: float = 0.0) -> dic
 
 
 def convergence_table(rows: dict, t_from: float, t_end: float, estimators=ZR_ESTIMATORS,
-                      fractions=FRACTIONS, strides=STRIDES, adaptive=(ZR_MIN_SAMPLES,)) -> list[dict]:
+                      fractions=FRACTIONS, strides=STRIDES, adaptive=ZR_ADAPTIVE) -> list[dict]:
     """The rows of the convergence table (``COLUMNS``) of profile ``rows`` over the window [t_from, t_end]: each
     fixed window W of ``estimators``, then the sample-adaptive rule for each N of ``adaptive`` (window_d = its
     least half-width, ``ZR_WINDOW``)."""

@@ -194,6 +194,33 @@ def test_systematic_range_holds_every_estimator_and_is_a_point_for_one(rng):
         assert number["sys_low"] == number["sys_high"] == number["value"]
 
 
+def test_an_estimator_some_runs_of_a_group_lack_is_left_out_of_that_group_and_of_the_globals(rng):
+    # an estimator added after half of one group's run.h5 were gone: a refit on those 4 of 8 runs would move the
+    # group's numbers by the runs left out, not by the z_r rule, so only the complete groups refit with it
+    rows = make_rows(rng)
+    fluvial = [r for r in rows if r["alpha_deg"] == 0.0 and r["s"] == 2.65]
+    for r in rows:
+        if r not in fluvial[::2]:
+            r["M_star@late"] = 1.1 * r["M_star"]
+    fit = fit_paper(rows)
+    assert fit["estimators"] == ["main", "late"]
+    a0 = group(fit, 0.0)
+    for name in ("Theta_t", "mu_b", "vx_t", "c_M"):
+        assert a0[name]["sys_by_estimator"]["late"] is None
+        assert a0[name]["sys_low"] == a0[name]["sys_high"] == a0[name]["value"]
+    for alpha, s in ((0.0, 2000.0), (5.0, 2.65)):  # complete groups: refitted as on their own
+        alone = fit_paper(_with_estimator([r for r in rows if r["alpha_deg"] == alpha and r["s"] == s],
+                                          "M_star@late"))
+        for name in ("Theta_t", "mu_b", "vx_t", "c_M"):
+            assert group(fit, alpha, s)[name]["sys_by_estimator"]["late"] == pytest.approx(
+                group(alone, alpha, s)[name]["value"], rel=1e-12)
+    for key in ("c_M", "mu_b"):  # the global fits under "late" would hold two groups of three: not in the range
+        assert fit[key]["sys_by_estimator"]["late"] is None
+        assert fit[key]["sys_low"] == fit[key]["sys_high"] == fit[key]["value"]
+    assert math.isnan(fit["collapse_rms_log_by_estimator"]["late"])
+    assert any("fluvial_s2.65_Ga50_a0 (4 of 8)" in n for n in fit["notes"])
+
+
 def test_small_groups_unsteady_and_nonfinite_rows_are_counted_not_fatal(rng):
     rows = make_rows(rng)
     rows += [{"group": "tiny", "point": f"tiny_{k}", "s": 100.0, "Ga": 10.0, "alpha_deg": 0.0, "Theta": 0.1 + k,

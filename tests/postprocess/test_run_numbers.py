@@ -35,6 +35,25 @@ def test_the_row_is_the_summary_and_the_main_estimator_is_its_m_star(tiny_run):
                                   for k in ("drift_Q", "drift_M") if math.isfinite(row[k]))
 
 
+def test_the_row_carries_the_sample_adaptive_rule_as_an_estimator(tiny_run):
+    run = open_run(tiny_run)
+    s, rows = run.summary, run.profile_rows
+    row = rn.run_numbers(tiny_run, adaptive=(ZR_MIN_SAMPLES, 100.0))
+    for n in (ZR_MIN_SAMPLES, 100.0):  # this tiny run holds too few samples for the first: NaN, like summary.json
+        name = rn.adaptive_name(n)
+        surface = bed_surface_from_rows(rows, s["steady_from"], min_samples=n)
+        if surface is None:
+            assert math.isnan(row[f"M_star@{name}"]) and math.isnan(row[f"z_r@{name}"])
+        else:
+            assert (row[f"M_star@{name}"], row[f"z_r@{name}"]) == (surface.M_star, surface.z_r)
+    assert math.isfinite(row["z_r@zr_n100"])
+    default = rn.adaptive_name(ZR_MIN_SAMPLES)  # the same rule and rows as summary.json's adaptive numbers
+    z_summary = rn._number(s["z_r_adaptive"])  # null (NaN as read) where no window gathers the samples
+    assert math.isnan(z_summary) == math.isnan(row[f"z_r@{default}"])
+    if math.isfinite(z_summary):
+        assert row[f"z_r@{default}"] == z_summary and row[f"M_star@{default}"] == s["M_star_adaptive"]
+
+
 def test_half_drift_of_a_step_series_is_the_step_over_the_mean():
     t = np.linspace(0.0, 10.0, 1001)[:-1]
     x = np.where(t < 5.0, 1.0, 1.5)
@@ -64,7 +83,7 @@ def test_convergence_table_ends_at_the_full_window_estimate(tiny_run):
             if r["kind"] == "samples":  # every k-th row of the window (thinned before the window is cut)
                 assert r["n_rows"] <= -(-len(rows["t"]) // r["stride"]) and r["n_rows"] <= n_all
     for n in (ZR_MIN_SAMPLES, 100.0):  # this tiny run holds too few samples for the first: no z_r, NaN
-        adaptive = [r for r in table if r["estimator"] == zc.adaptive_name(n)]
+        adaptive = [r for r in table if r["estimator"] == rn.adaptive_name(n)]
         full = bed_surface_from_rows(rows, s["steady_from"], min_samples=n)
         assert len(adaptive) == len(zc.FRACTIONS) + len(zc.STRIDES)
         if full is None:
