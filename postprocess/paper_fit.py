@@ -336,10 +336,13 @@ def _notes(skipped, drop_unsteady, unsteady, nonfinite, estimators, fits, weight
                 f"{group_label(*k)} ({n} of {m})" for k, (n, m) in sorted(gaps.items()))
                 + f" carries M_star@{e}; those groups are not refitted with it (their sys range leaves {e} out)")
         lost = sorted(set(fits[MAIN_ESTIMATOR]["groups"]) - set(fits[e]["groups"]))
+        if [k for k in lost if k not in gaps]:
+            notes.append(f"estimator {e}: groups " + ", ".join(group_label(*k) for k in lost if k not in gaps)
+                         + f" have fewer than the needed runs with M_star@{e}; their sys range leaves {e} out")
         if lost:
-            notes.append(f"estimator {e}: groups " + ", ".join(group_label(*k) for k in lost)
-                         + f" not fitted with M_star@{e}; their sys range leaves {e} out, and so does that of "
-                         "the global c_M, mu_b and collapse_rms_log")
+            notes.append(f"estimator {e} refitted {len(fits[e]['groups'])} of the "
+                         f"{len(fits[MAIN_ESTIMATOR]['groups'])} groups: the global c_M, mu_b and "
+                         f"collapse_rms_log leave it out of their sys range")
     return notes
 
 

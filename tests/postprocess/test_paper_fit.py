@@ -219,6 +219,7 @@ def test_an_estimator_some_runs_of_a_group_lack_is_left_out_of_that_group_and_of
         assert fit[key]["sys_low"] == fit[key]["sys_high"] == fit[key]["value"]
     assert math.isnan(fit["collapse_rms_log_by_estimator"]["late"])
     assert any("fluvial_s2.65_Ga50_a0 (4 of 8)" in n for n in fit["notes"])
+    assert any("late refitted 2 of the 3 groups" in n for n in fit["notes"])
 
 
 def test_small_groups_unsteady_and_nonfinite_rows_are_counted_not_fatal(rng):
