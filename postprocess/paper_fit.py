@@ -71,6 +71,11 @@ def _errors_ok(r: dict, estimator: str) -> bool:
     return _finite(m_err, q_err) and m_err > 0.0 and q_err > 0.0
 
 
+def _group_key(r: dict) -> tuple[float, float, float]:
+    """The (s, Ga, alpha_deg) series a row belongs to (rounded, so that a CSV round trip keeps it)."""
+    return round(float(r["s"]), 9), round(float(r["Ga"]), 9), round(float(r["alpha_deg"]), 9)
+
+
 def _series_of(rows: Sequence[dict], estimator: str, weighted: bool) -> tuple[dict, dict]:
     """Group key -> runs (Theta, M*, Q*, point, sigma_M*, sigma_Q*) with finite numbers under ``estimator`` (and
     finite positive errors when ``weighted``); key -> labels. ``<col>@<est>`` where given, else the main column."""
@@ -84,7 +89,7 @@ def _series_of(rows: Sequence[dict], estimator: str, weighted: bool) -> tuple[di
         if weighted and not _errors_ok(r, estimator):
             continue
         errs = (float(pick(r, "M_star_err")), float(pick(r, "Q_star_err"))) if weighted else (1.0, 1.0)
-        key = (round(float(r["s"]), 9), round(float(r["Ga"]), 9), round(float(r["alpha_deg"]), 9))
+        key = _group_key(r)
         series.setdefault(key, []).append((float(r["Theta"]), float(m), float(q), str(r.get("point", ""))) + errs)
         labels.setdefault(key, set()).add(str(r.get("group") or "") or group_label(*key))
     return series, labels
@@ -269,9 +274,8 @@ def _complete_groups(rows: Sequence[dict], estimator: str, weighted: bool) -> tu
     main, _ = _series_of(rows, MAIN_ESTIMATOR, weighted)
     mine, _ = _series_of(rows, estimator, weighted)
     partial = {k: (len(mine.get(k, [])), len(runs)) for k, runs in main.items() if len(mine.get(k, [])) < len(runs)}
-    key = lambda r: (round(float(r["s"]), 9), round(float(r["Ga"]), 9), round(float(r["alpha_deg"]), 9))  # noqa
-    return [r for r in rows if not (_finite(r.get("s"), r.get("Ga"), r.get("alpha_deg")) and key(r) in partial)], \
-        partial
+    kept = [r for r in rows if not (_finite(r.get("s"), r.get("Ga"), r.get("alpha_deg")) and _group_key(r) in partial)]
+    return kept, partial
 
 
 def _global(fits: dict, estimator: str, name: str) -> float:
@@ -424,14 +428,14 @@ def eq1_residuals(rows: Sequence[dict], fit: dict) -> list[dict]:
     and ``ln_ratio`` = ln(Q*^alpha/law) (NaN where not both positive); main estimator. ``fit`` is ``fit_paper``'s
     result or fit.json read back."""
     c_M = fit["c_M"]["value"]
-    by_key = {(round(g["s"], 9), round(g["Ga"], 9), round(g["alpha_deg"], 9)): g for g in fit["groups"]}
+    by_key = {_group_key(g): g for g in fit["groups"]}
     out = []
     for r in rows:
         if fit.get("options", {}).get("drop_unsteady") and r.get("steady") is False:
             continue
         if not _finite(*(r.get(k, float("nan")) for k in _REQUIRED)):
             continue
-        key = (round(float(r["s"]), 9), round(float(r["Ga"]), 9), round(float(r["alpha_deg"]), 9))
+        key = _group_key(r)
         g = by_key.get(key)
         vx_t = None if g is None else g["vx_t_pooled"]["value"]
         if vx_t is None or c_M is None:
