@@ -289,7 +289,7 @@ def _global(fits: dict, estimator: str, name: str) -> float:
 
 
 def _notes(skipped, drop_unsteady, unsteady, nonfinite, estimators, fits, weighted, no_error,
-           partial=None) -> list[str]:
+           partial) -> list[str]:
     notes = [
         ("weights: errors. Weighted least squares, 1/M_star_err^2 for Theta_t and mu_b, for vx_t and c_M the "
          "effective variance 1/(sigma_Q*^2 + (dQ*/dM*)^2 sigma_M*^2) (slope from the unweighted Eq. (1) fit, the "
@@ -334,7 +334,7 @@ def _notes(skipped, drop_unsteady, unsteady, nonfinite, estimators, fits, weight
         notes.append(f"{len(nonfinite)} runs without finite Theta, M*, Q* (or s, Ga, alpha_deg) left out: "
                      + ", ".join(nonfinite))
     for e in estimators[1:]:
-        gaps = (partial or {}).get(e, {})
+        gaps = partial[e]
         if gaps:
             notes.append(f"estimator {e}: not every run of groups " + ", ".join(
                 f"{group_label(*k)} ({n} of {m})" for k, (n, m) in sorted(gaps.items()))
