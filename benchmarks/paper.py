@@ -227,6 +227,7 @@ def analyze(results: Path, source: str = "", status: str = "", say=print) -> Non
                 + paper_report.dissipation_section(paper_report.dissipation_numbers(law_rows, fit, collapses),
                                                    len(profiles))
                 + paper_report.slope_section(paper_report.slope_tests(law_rows, fit))
+                + paper_report.estimator_section(fit)
                 + paper_report.model_variants_section(fit, law_rows, variant_rows))
     written = [results / "fit.json", results / "measurements.csv"] + figures
     text = paper_report.report(fit, law_rows, table, summary, measurements.THRESHOLDS, source, status, sections)

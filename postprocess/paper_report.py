@@ -623,6 +623,34 @@ def slope_section(tests: Sequence[dict]) -> list[str]:
     return lines + [""]
 
 
+ESTIMATOR_NUMBERS = (("Theta_t", "Θ_t"), ("mu_b", "μ_b"), ("vx_t", "v̄x*_t"), ("c_M", "c_M"))
+
+
+def estimator_section(fit: dict) -> list[str]:
+    """report.md lines: every fitted number once per z_r estimator (its ``sys_by_estimator``), group by group and
+    for the globals, so the systematic range of the tables above reads as which rule gives which value; – where
+    an estimator did not refit the group (not every run carries it, ``paper_fit._complete_groups``)."""
+    names = list(fit.get("estimators", []))
+    if not names:
+        return []
+    g = lambda number, name: _num((number or {}).get("sys_by_estimator", {}).get(name))  # noqa
+    lines = ["## The z_r estimators, number by number", "",
+             "Each fitted number refitted with each z_r estimator's M* (the spread the tables above give as "
+             "*z_r sys*); main is summary.json's rule (d<v_x>/dz from a local line fit over ±0.25 d, equal to "
+             "zr_w0.25), zr_w<W> a line fit over ±W d (zr_w0: the raw centred difference of the 0.05 d boxes), "
+             "zr_n10000 the sample-adaptive rule (each box's fit window grown until it holds 10⁴ grain samples; "
+             "postprocess/run_numbers.py).", "",
+             "| group | number | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
+    for grp in fit["groups"]:
+        for key, label in ESTIMATOR_NUMBERS:
+            lines.append(f"| {grp['group']} | {label} | " + " | ".join(g(grp.get(key), n) for n in names) + " |")
+    for key, label in (("c_M", "c_M"), ("mu_b", "μ_b")):
+        lines.append(f"| global | {label} | " + " | ".join(g(fit.get(key), n) for n in names) + " |")
+    rms = fit.get("collapse_rms_log_by_estimator") or {}
+    lines.append("| global | collapse rms | " + " | ".join(_num(rms.get(n)) for n in names) + " |")
+    return lines + [""]
+
+
 def _variant_pairs(fit: dict) -> list[tuple[str, dict, dict | None]]:
     """(variant, its group, the default model's group of the same (s, Ga, α) or None) for every variant group."""
     by_key = {_key(g["s"], g["Ga"], g["alpha_deg"]): g for g in fit["groups"]}

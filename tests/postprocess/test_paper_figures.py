@@ -193,3 +193,29 @@ def test_model_variants_figure_and_section(tmp_path):
     mu_twin = fit["model_variants"]["phi_damped"]["groups"][0]["mu_b"]["value"]
     assert mu_twin == pytest.approx(MU_B / 1.2, rel=1e-6) and all(model_variant(r) == "phi_damped" for r in twin)
     assert paper_report.model_variants_section(fit_paper_models(default)) == []
+
+
+def test_estimator_section_gives_each_estimators_own_refit_and_a_dash_where_it_did_not_refit():
+    rows = make_rows(np.random.default_rng(5))
+    first = rows[0]["group"]
+    for r in rows:  # zr_w0: a load 20 % larger in every group (a different mu_b); zr_n10000: one group lacks it
+        r["M_star@zr_w0"] = 1.2 * r["M_star"]
+        if r["group"] != first:
+            r["M_star@zr_n10000"] = r["M_star"]
+    fit = fit_paper(rows)
+    text = "\n".join(paper_report.estimator_section(fit))
+    header = next(line for line in text.splitlines() if line.startswith("| group | number |"))
+    names = [c.strip() for c in header.strip("|").split("|")][2:]
+    assert names[0] == "main" and {"zr_w0", "zr_n10000"} <= set(names)
+
+    def cells(group, label):
+        line = next(x for x in text.splitlines() if x.startswith(f"| {group} | {label} |"))
+        return dict(zip(names, (c.strip() for c in line.strip("|").split("|")[2:])))
+
+    alone = fit_paper([dict(r, M_star=r["M_star@zr_w0"]) for r in rows if r["group"] == first])
+    assert cells(first, "μ_b")["zr_w0"] == f"{alone['groups'][0]['mu_b']['value']:.3g}"
+    assert float(cells(first, "μ_b")["zr_w0"]) == pytest.approx(float(cells(first, "μ_b")["main"]) / 1.2, rel=0.01)
+    assert cells(first, "c_M")["zr_n10000"] == "–"  # not every run of the group carries it
+    assert cells(rows[-1]["group"], "c_M")["zr_n10000"] == cells(rows[-1]["group"], "c_M")["main"]
+    assert cells("global", "c_M")["zr_n10000"] == "–"  # it did not refit every group
+    assert paper_report.estimator_section({"groups": []}) == []
