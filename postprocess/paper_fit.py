@@ -134,6 +134,8 @@ def _fit_once(rows: Sequence[dict], estimator: str, level: float, min_runs: int,
     except (ValueError, ZeroDivisionError, np.linalg.LinAlgError) as err:  # degenerate data: no number, a note
         out["failed"].append(f"global c_M: {err}")
         pooled = PooledEq1Fit(nan, tuple(nan for _ in keys), float("nan"), 0)
+    if not math.isfinite(pooled.c_M.value) and not out["failed"]:
+        out["failed"].append(f"global c_M: no finite minimum of RSS(c) ({pooled.dof} dof)")
     for k, vx in zip(keys, pooled.vx_t):
         groups[k]["fits"]["vx_t_pooled"] = vx
     try:

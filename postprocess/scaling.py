@@ -12,7 +12,7 @@ import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 from scipy import stats
@@ -449,6 +449,35 @@ class PooledEq1Fit:
     dof: int
 
 
+def _global_minimum(rss: Callable[[float], float], grad: Callable[[float], float],
+                    per_group: Sequence[float]) -> float:
+    """The c of the smallest RSS(c) of the pooled Eq. (1) fit; NaN when RSS is not finite anywhere.
+
+    Each group's RSS_g(c) has one minimum (its own c_M) and one maximum on the real line closed at infinity, but
+    their sum can have several minima, and its global one need not lie between the groups' own c_M (a group with
+    a negative c_M puts its maximum, where M* (1 + c M*) ~ 0 for its largest M*, inside that range). So: RSS on a
+    grid (dense around the groups' values, sinh-spaced out to |c| = 10^6), then the root of its derivative in
+    the two cells beside the grid's minimum (Brent), kept only where it lowers RSS."""
+    from scipy.optimize import brentq
+
+    lo, hi = (min(per_group), max(per_group)) if per_group else (0.0, 0.0)
+    span = hi - lo + 1.0
+    grid = np.unique(np.concatenate([np.linspace(lo - span, hi + span, 4001), np.sinh(np.linspace(-14.5, 14.5, 2001)),
+                                     np.asarray(per_group, float)]))
+    values = np.array([rss(float(c)) for c in grid])
+    if not np.isfinite(values).any():
+        return float("nan")
+    i = int(np.nanargmin(values))
+    best, best_rss = float(grid[i]), float(values[i])
+    for a, b in ((grid[max(i - 1, 0)], grid[i]), (grid[i], grid[min(i + 1, grid.size - 1)])):
+        a, b = float(a), float(b)
+        if a < b and grad(a) < 0.0 < grad(b):
+            c = brentq(grad, a, b, xtol=1e-300, rtol=1e-15)
+            if rss(c) <= best_rss:
+                best, best_rss = c, rss(c)
+    return best
+
+
 def fit_pooled_c_M(series: Sequence[tuple[Sequence[float], Sequence[float]]],  # noqa: N802
                    level: float = 0.95, weights: Sequence[Sequence[float]] | None = None) -> PooledEq1Fit:
     """One c_M and one vx*_t per group from (M*, Q*) series: joint least squares of Eq. (1).
@@ -488,16 +517,10 @@ def fit_pooled_c_M(series: Sequence[tuple[Sequence[float], Sequence[float]]],  #
 
     per_group = [fit_eq1(m, q, level, None if weights is None else weights[g])[1].value
                  for g, (m, q) in enumerate(series)]
-    lo, hi = min(per_group), max(per_group)
-    delta = 1e-6 * (1.0 + abs(lo) + abs(hi))
-    for _ in range(60):  # widen until the derivative changes sign
-        if grad(lo - delta) < 0.0 < grad(hi + delta):
-            break
-        delta *= 2.0
-    else:
+    c_hat = _global_minimum(rss, grad, [c for c in per_group if math.isfinite(c)])
+    if not math.isfinite(c_hat):
         return PooledEq1Fit(nan, tuple(nan for _ in series), float("nan"), dof)
     tol = dict(xtol=1e-300, rtol=1e-15)
-    c_hat = brentq(grad, lo - delta, hi + delta, **tol)
     rss_min = max(rss(c_hat), 0.0)  # sum Q*^2 - A^2/B cancels to a rounding error for exact data
     t = _tq(level, dof)
     target = rss_min * (1.0 + t * t / dof)

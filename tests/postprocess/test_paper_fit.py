@@ -125,6 +125,33 @@ def test_pooled_c_M_of_one_group_is_the_fieller_interval_of_eq1(rng):
         assert a == pytest.approx(b, rel=1e-9)
 
 
+def test_pooled_c_M_finds_the_global_minimum_where_the_groups_own_values_do_not_bracket_it(rng):
+    """A dense group (c_M 0.2, M* to 1.4) beside a dilute one whose own c_M is negative (-4.7): the joint RSS(c)
+    has its global minimum inside the groups' range but a pole-like maximum between (where 1 + c M* ~ 0 for the
+    dense group's largest M*), so a root of dRSS/dc bracketed by the groups' own values is not there; the fit
+    must still return the minimum a brute-force scan of RSS finds (the z_r estimator zr_w0 of runs.csv, which
+    gave NaN and so left the global sys range)."""
+    m_dense, m_dilute = np.linspace(0.1, 1.4, 6), np.array([0.06, 0.11, 0.16])
+    q_dense = 1.2 * m_dense * (1 + 0.2 * m_dense) * (1 + 0.01 * rng.standard_normal(6))
+    q_dilute = 0.3 * m_dilute * (1 - 4.7 * m_dilute) * (1 + 0.01 * rng.standard_normal(3))
+    series = [(m_dense, q_dense), (m_dilute, q_dilute)]
+    assert fit_eq1(m_dilute, q_dilute)[1].value < -4.0
+
+    def rss(c):  # per group: vx_t by least squares at this c
+        total = 0.0
+        for m, q in series:
+            x = m * (1 + c * m)
+            total += float(np.sum((q - (q @ x) / (x @ x) * x) ** 2))
+        return total
+
+    grid = np.linspace(-10.0, 10.0, 200001)
+    brute = grid[int(np.argmin([rss(c) for c in grid]))]
+    pooled = fit_pooled_c_M(series)
+    assert pooled.c_M.value == pytest.approx(brute, abs=2e-4)
+    assert rss(pooled.c_M.value) <= rss(brute) + 1e-15
+    assert pooled.c_M.ci_low <= pooled.c_M.value <= pooled.c_M.ci_high
+
+
 def test_pooled_mu_b_profile_equals_the_linear_pooled_fit_at_zero_slope(rng):
     rows = make_rows(rng, groups=GROUPS[:2])
     data = [([r["Theta"] for r in rows if r["s"] == s], [r["M_star"] for r in rows if r["s"] == s]) for s in
