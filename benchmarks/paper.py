@@ -30,6 +30,7 @@ is reproducible from the committed runs.csv (tests/test_paper_results.py).
 from __future__ import annotations
 
 import argparse
+import collections
 import csv
 import json
 import shlex
@@ -176,10 +177,24 @@ def dem_at_measurements(rows: list[dict]) -> tuple[dict, dict[str, dict]]:
     return default, variants
 
 
-def fit_rows(rows: list[dict]) -> list[dict]:
+def _at_measured_conditions(row: dict) -> bool:
+    return str(row.get("sweep", "")).startswith("measurements_")
+
+
+def fit_rows(rows: list[dict], min_runs: int | None = None) -> list[dict]:
     """The rows the fit takes (``paper_fit.fit_paper_models``: the default model at fit.json's top level, each
-    model variant on its own): those not at measured conditions (the measurements_* sweeps)."""
-    return [r for r in rows if not str(r.get("sweep", "")).startswith("measurements_")]
+    model variant on its own): those not at measured conditions (the measurements_* sweeps), and of those at
+    measured conditions the Theta series: the runs of one sweep, one (s, Ga, slope) and one model that number at
+    least ``min_runs`` (default ``paper_fit.MIN_RUNS``), a group of the law like any other. The Creyssels et al.
+    (2009) series (s = 2041, Ga = 35.5, six Theta) is the paper's aeolian Ga ~ 35 group of issue 14 item 1; the
+    flume points (one run per measured condition) are tests of the law, never fitted."""
+    from postprocess.paper_fit import MIN_RUNS, group_label
+    from postprocess.runs_table import model_variant
+
+    least = MIN_RUNS if min_runs is None else min_runs
+    series = lambda r: (r.get("sweep"), group_label(r["s"], r["Ga"], r["alpha_deg"]), model_variant(r))  # noqa
+    sizes = collections.Counter(series(r) for r in rows if _at_measured_conditions(r))
+    return [r for r in rows if not _at_measured_conditions(r) or sizes[series(r)] >= least]
 
 
 def measurement_table(rows: list[dict]) -> list[dict]:

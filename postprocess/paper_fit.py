@@ -43,11 +43,12 @@ from .laws import PAPER_C_M, PAPER_MU_B, slope_factor
 from .runs_table import RUN_COLUMNS, group_label, model_variant, read_runs_csv, write_runs_csv
 from .scaling import FitValue, PooledEq1Fit, fit_eq1, fit_pooled_c_M, fit_pooled_mu_b, fit_threshold_slope
 
-__all__ = ["RUN_COLUMNS", "MAIN_ESTIMATOR", "WEIGHTS", "group_label", "write_runs_csv", "read_runs_csv", "fit_paper",
-           "fit_paper_models",
+__all__ = ["RUN_COLUMNS", "MAIN_ESTIMATOR", "MIN_RUNS", "WEIGHTS", "group_label", "write_runs_csv", "read_runs_csv",
+           "fit_paper", "fit_paper_models",
            "fit_from_csv", "write_fit_json", "read_fit_json", "compare_fits", "eq1_residuals"]
 
 MAIN_ESTIMATOR = "main"  # summary.json's M* (and Q*): the z_r rule of diagnostics.bed_surface
+MIN_RUNS = 3  # fewest runs of a group that fit_paper fits (a line M*(Theta) and Eq. (1) need 3 for an interval)
 # the fitted numbers of a group; vx_t_pooled: its vx_t at the global c_M (the collapse's)
 FIT_NUMBERS = ("Theta_t", "Theta_t_alpha", "mu_b", "vx_t", "c_M", "vx_t_pooled")
 _REQUIRED = ("s", "Ga", "alpha_deg", "Theta", "M_star", "Q_star")
@@ -181,7 +182,7 @@ def _number(main: FitValue, by_estimator: dict[str, float]) -> dict:
 WEIGHTS = ("none", "errors")  # fit_paper's choices: unweighted (the scaling module's fits), or 1/sigma^2
 
 
-def fit_paper(rows: Sequence[dict], level: float = 0.95, drop_unsteady: bool = False, min_runs: int = 3,
+def fit_paper(rows: Sequence[dict], level: float = 0.95, drop_unsteady: bool = False, min_runs: int = MIN_RUNS,
               weights: str = "none") -> dict:
     """The content of fit.json from the rows of runs.csv (see the module docstring for every fit).
 

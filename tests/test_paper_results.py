@@ -31,8 +31,8 @@ def test_a_committed_analysis_exists():
 @pytest.mark.parametrize("folder", FOLDERS, ids=lambda f: f.relative_to(ROOT).as_posix())
 def test_fit_json_is_recomputed_from_runs_csv(folder):
     stored = paper_fit.read_fit_json(folder / "fit.json")
-    again = paper_fit.fit_paper_models(paper.fit_rows(paper_fit.read_runs_csv(folder / paper.RUNS_CSV)),
-                                       **stored["options"])
+    rows = paper.fit_rows(paper_fit.read_runs_csv(folder / paper.RUNS_CSV), stored["options"]["min_runs"])
+    again = paper_fit.fit_paper_models(rows, **stored["options"])
     # reproducible, not bit-identical across machines: a least-squares fit's last bits follow the BLAS's summation
     # order, and the ill-conditioned fits of a pilot amplify them; 1e-6 is 3 orders below every printed digit
     assert paper_fit.compare_fits(again, stored, rtol=1e-6, atol=1e-9) == []
@@ -87,6 +87,25 @@ def test_the_flume_sweep_runs_measured_continuous_conditions():
     for key in got:
         assert key in measured and measured[key].Theta_alpha >= 2 * theta_t, key
     assert len({measured[k].group for k in got}) == 2  # both grain sizes
+
+
+def test_a_measured_theta_series_is_a_group_of_the_fit_and_single_measured_points_are_not():
+    """fit_rows: the runs of the law sweeps always; of a measurements_* sweep only a series of >= min_runs runs of
+    one (s, Ga, slope) and one model (the Creyssels series is the aeolian Ga ~ 35 group), never lone flume points."""
+    def row(sweep, s, Ga, Theta, alpha=0.0, **extra):
+        return {"sweep": sweep, "point": f"Theta={Theta}", "s": s, "Ga": Ga, "alpha_deg": alpha, "Theta": Theta,
+                **extra}
+
+    law = [row("aeolian_s2000", 2000.0, 5.0, th) for th in (0.05, 0.07)]  # fewer than 3: the fit skips it itself
+    creyssels = [row("measurements_creyssels2009", 2040.8, 35.5, th) for th in (0.1, 0.07, 0.05)]
+    flume = [row("measurements_mpm1948", 2.68, 1522.2, 0.1, alpha=a) for a in (0.3, 0.56, 0.75)]
+    damped = [row("measurements_mpm1948_phi_damped", 2.68, 1522.2, 0.1, alpha=0.3, mixing_length_bed="phi_damped")]
+    rows = law + creyssels[:2] + flume + damped
+    assert paper.fit_rows(rows) == law  # two Creyssels runs: not a series yet
+    assert paper.fit_rows(law + creyssels + flume + damped) == law + creyssels
+    assert paper.fit_rows(law + creyssels[:2], min_runs=2) == law + creyssels[:2]
+    variant = [dict(r, mixing_length_bed="phi_damped") for r in creyssels[:2]]  # one model's runs are one series
+    assert paper.fit_rows(creyssels[:2] + variant) == []
 
 
 def test_collect_adds_finished_runs_and_keeps_rows_run_elsewhere(make_scene, tmp_path):
