@@ -187,14 +187,15 @@ def fit_rows(rows: list[dict], min_runs: int | None = None) -> list[dict]:
     measured conditions the Theta series: the runs of one sweep, one (s, Ga, slope) and one model that number at
     least ``min_runs`` (default ``paper_fit.MIN_RUNS``), a group of the law like any other. The Creyssels et al.
     (2009) series (s = 2041, Ga = 35.5, six Theta) is the paper's aeolian Ga ~ 35 group of issue 14 item 1; the
-    flume points (one run per measured condition) are tests of the law, never fitted."""
-    from postprocess.paper_fit import MIN_RUNS, group_label
+    flume points (one run per measured condition) are tests of the law, never fitted. Their z_r-dependent numbers
+    are those of the fit's z_r rule (``paper_fit.with_main_rule``)."""
+    from postprocess.paper_fit import MIN_RUNS, group_label, with_main_rule
     from postprocess.runs_table import model_variant
 
     least = MIN_RUNS if min_runs is None else min_runs
     series = lambda r: (r.get("sweep"), group_label(r["s"], r["Ga"], r["alpha_deg"]), model_variant(r))  # noqa
     sizes = collections.Counter(series(r) for r in rows if _at_measured_conditions(r))
-    return [r for r in rows if not _at_measured_conditions(r) or sizes[series(r)] >= least]
+    return with_main_rule([r for r in rows if not _at_measured_conditions(r) or sizes[series(r)] >= least])
 
 
 def measurement_table(rows: list[dict]) -> list[dict]:

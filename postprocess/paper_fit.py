@@ -25,13 +25,14 @@ c_M (Fig. 1).
 
 Systematic error of the z_r estimator: rows may carry ``M_star@<est>`` (and ``Q_star@<est>``) columns, M* with
 z_r from another estimator; everything is refitted per estimator and every fitted number gets ``sys_low``,
-``sys_high`` (min and max of its value over the estimators, the main one, summary.json's M*, included) and
+``sys_high`` (min and max of its value over the estimators, the main one, the rows' own M*, included) and
 ``sys_by_estimator``. An estimator refits a group only where all of the group's runs carry it, and enters the
 global numbers' range only where it refitted every group (an estimator added after some runs' run.h5 were gone
 would otherwise be a fit over other runs).
 """
 from __future__ import annotations
 
+import collections
 import json
 import math
 from pathlib import Path
@@ -39,22 +40,71 @@ from typing import Sequence
 
 import numpy as np
 
+from demcouple.diagnostics.run_summary import transport_velocity
+
 from .laws import PAPER_C_M, PAPER_MU_B, slope_factor
+from .run_numbers import ZR_ADAPTIVE, adaptive_name
 from .runs_table import RUN_COLUMNS, group_label, model_variant, read_runs_csv, write_runs_csv
 from .scaling import FitValue, PooledEq1Fit, fit_eq1, fit_pooled_c_M, fit_pooled_mu_b, fit_threshold_slope
 
-__all__ = ["RUN_COLUMNS", "MAIN_ESTIMATOR", "MIN_RUNS", "WEIGHTS", "group_label", "write_runs_csv", "read_runs_csv",
+__all__ = ["RUN_COLUMNS", "MAIN_ESTIMATOR", "MAIN_RULE", "MIN_RUNS", "WEIGHTS", "with_main_rule", "group_label", "write_runs_csv", "read_runs_csv",
            "fit_paper", "fit_paper_models",
            "fit_from_csv", "write_fit_json", "read_fit_json", "compare_fits", "eq1_residuals"]
 
-MAIN_ESTIMATOR = "main"  # summary.json's M* (and Q*): the z_r rule of diagnostics.bed_surface
+MAIN_ESTIMATOR = "main"  # the rows' own M* column (the driver's: MAIN_RULE's where a run has it, with_main_rule)
 MIN_RUNS = 3  # fewest runs of a group that fit_paper fits (a line M*(Theta) and Eq. (1) need 3 for an interval)
+# The z_r rule of the paper fit's M* (issue 14 item 2; ``with_main_rule``): the sample-adaptive rule, whose z_r
+# converges with statistics in dilute saltation on the paper's slab where summary.json's +-0.25 d rule wanders by
+# 1-3 d between part-windows and neighbouring Theta (docs/results/paper/README.md, "z_r on the paper's slab",
+# "The main z_r rule, decided"); it is summary.json's rule wherever each fit window holds its samples (dense beds).
+MAIN_RULE = adaptive_name(ZR_ADAPTIVE[0])
+# the columns of a row that follow the z_r rule: runs.csv's own (summary.json's rule) <- the rule's column
+RULE_COLUMNS = ("M_star", "M_star_err", "z_r", "z_r_err", "M_star_err_zr", "mu_zr", "mu_zr_err")
+# the columns measured at summary.json's z_r only: unknown (NaN) under a rule that moved z_r
+SUMMARY_RULE_ONLY = ("P_zz_zr", "shear_zr", "Theta_f_zr", "drift_z_r")
+Z_R_SAME_D = 1e-9  # [d] two rules that agree this closely found the same z_r
 # the fitted numbers of a group; vx_t_pooled: its vx_t at the global c_M (the collapse's)
 FIT_NUMBERS = ("Theta_t", "Theta_t_alpha", "mu_b", "vx_t", "c_M", "vx_t_pooled")
 _REQUIRED = ("s", "Ga", "alpha_deg", "Theta", "M_star", "Q_star")
 
 
+# --- the rows the fit takes ------------------------------------------------------------------------------------
+
+def with_main_rule(rows: Sequence[dict], rule: str = MAIN_RULE) -> list[dict]:
+    """Copies of ``rows`` whose z_r-dependent numbers are those of the z_r rule ``rule`` (``MAIN_RULE``): where a
+    row has a finite ``M_star@<rule>``, each of ``RULE_COLUMNS`` takes its ``<col>@<rule>`` (where the row lacks
+    that column: its own value if the rule found summary.json's z_r, else NaN), v̄x* = Q*/M* is recomputed with its
+    error (``run_summary.transport_velocity``), ``SUMMARY_RULE_ONLY`` become NaN where z_r moved, and
+    ``z_r_rule`` says which rule a row's M* is from: ``rule``, or "summary" (a row without the rule's M*, e.g. a
+    run whose run.h5 went before the rule existed, keeps summary.json's). summary.json's own M* stays in the
+    row as ``M_star@zr_w0.25`` (``run_numbers``), one estimator of the systematic range."""
+    out = []
+    for r in rows:
+        r = dict(r)
+        if not _finite(r.get(f"M_star@{rule}")):
+            r["z_r_rule"] = "summary"
+            out.append(r)
+            continue
+        moved = not (_finite(r.get("z_r"), r.get(f"z_r@{rule}"))
+                     and abs(float(r["z_r"]) - float(r[f"z_r@{rule}"])) <= Z_R_SAME_D)
+        for col in RULE_COLUMNS:
+            own = r.get(f"{col}@{rule}")
+            r[col] = own if _finite(own) else (float("nan") if moved else r.get(col, float("nan")))
+        if moved:
+            r.update({col: float("nan") for col in SUMMARY_RULE_ONLY if col in r})
+            r["vx_star"], r["vx_star_err"] = transport_velocity(*(_as_float(r.get(k)) for k in
+                                                                  ("Q_star", "Q_star_err", "M_star", "M_star_err")))
+        r["z_r_rule"] = rule
+        out.append(r)
+    return out
+
+
 # --- fit.json ----------------------------------------------------------------------------------------------
+
+def _as_float(value) -> float:
+    """A row's number as a float (missing or None: NaN)."""
+    return float("nan") if value is None else float(value)
+
 
 def _finite(*values) -> bool:
     return all(isinstance(v, (int, float, np.floating, np.integer)) and math.isfinite(v) for v in values)
@@ -257,6 +307,8 @@ def fit_paper(rows: Sequence[dict], level: float = 0.95, drop_unsteady: bool = F
                   "source": "Pähtz & Durán 2020, PRL 124, 168001: c_M Eq. (1), mu_b text before Eq. (4)"},
         "n_runs": len(rows),
         "n_runs_fitted": int(sum(g["n_runs"] for g in main["groups"].values())),
+        # which z_r rule each run's own M* (the main estimator) is from (with_main_rule's z_r_rule)
+        "main_z_r_rules": dict(sorted(collections.Counter(str(r.get("z_r_rule") or "summary") for r in used).items())),
         "n_unsteady": len(unsteady),
         "unsteady_points": unsteady,
         "n_nonfinite": len(nonfinite),
@@ -321,7 +373,8 @@ def _notes(skipped, drop_unsteady, unsteady, nonfinite, estimators, fits, weight
         "rest).",
         "systematic error of the z_r estimator: estimators " + ", ".join(estimators) + "; every fit repeated with "
         "each estimator's M_star@<est> (Q_star@<est> where given, else Q_star); sys_low/sys_high = min/max of the "
-        "value over the estimators, the main one (summary.json's M*) included.",
+        "value over the estimators, the main one (the rows' own M*; main_z_r_rules counts the runs by the z_r "
+        "rule it is from, 'summary' being summary.json's) included.",
     ]
     if skipped:
         notes.append("groups skipped (fewer runs than min_runs, or degenerate): " + "; ".join(skipped))

@@ -626,6 +626,15 @@ def slope_section(tests: Sequence[dict]) -> list[str]:
 ESTIMATOR_NUMBERS = (("Theta_t", "Θ_t"), ("mu_b", "μ_b"), ("vx_t", "v̄x*_t"), ("c_M", "c_M"))
 
 
+def _rule_counts(fit: dict) -> str:
+    """" The runs' main M* by z_r rule: 40 zr_n10000, 10 summary.json's." (fit.json's main_z_r_rules; "" without)"""
+    counts = fit.get("main_z_r_rules") or {}
+    if not counts:
+        return ""
+    said = [f"{n} {'summary.json' if rule == 'summary' else rule}" for rule, n in counts.items()]
+    return " The runs' main M* by z_r rule: " + ", ".join(said) + "."
+
+
 def estimator_section(fit: dict) -> list[str]:
     """report.md lines: every fitted number once per z_r estimator (its ``sys_by_estimator``), group by group and
     for the globals, so the systematic range of the tables above reads as which rule gives which value; – where
@@ -636,10 +645,12 @@ def estimator_section(fit: dict) -> list[str]:
     g = lambda number, name: _num((number or {}).get("sys_by_estimator", {}).get(name))  # noqa
     lines = ["## The z_r estimators, number by number", "",
              "Each fitted number refitted with each z_r estimator's M* (the spread the tables above give as "
-             "*z_r sys*); main is summary.json's rule (d<v_x>/dz from a local line fit over ±0.25 d, equal to "
-             "zr_w0.25), zr_w<W> a line fit over ±W d (zr_w0: the raw centred difference of the 0.05 d boxes), "
+             "*z_r sys*); main is the rows' own M*, that of the fit's main rule, the sample-adaptive one "
+             "(postprocess.paper_fit.MAIN_RULE, equal to zr_n10000) where a run carries it, else summary.json's "
+             "(d<v_x>/dz from a local line fit over ±0.25 d, equal to zr_w0.25); zr_w<W> a line fit over ±W d "
+             "(zr_w0: the raw centred difference of the 0.05 d boxes), "
              "zr_n10000 the sample-adaptive rule (each box's fit window grown until it holds 10⁴ grain samples; "
-             "postprocess/run_numbers.py).", "",
+             "postprocess/run_numbers.py)." + _rule_counts(fit), "",
              "| group | number | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
     for grp in fit["groups"]:
         for key, label in ESTIMATOR_NUMBERS:

@@ -18,14 +18,18 @@ averaging window (t >= ``steady_from``, the summary's own), plus what the issue 
   in each delete, which carries z_r's scatter that ``M_star_err`` (z_r held fixed) leaves out;
 * **M* under other reasonable z_r estimators** (issue item 2, carried as a systematic error in the fits):
   ``M_star@zr_w<W>`` = M* with z_r from the same rows and window but the local line fit of d<v_x>/dz over ±W d
-  (``ZR_ESTIMATORS``; W = 0 is the raw centred difference), and ``z_r@zr_w<W>`` its z_r. The main estimator
+  (``ZR_ESTIMATORS``; W = 0 is the raw centred difference), ``M_star_err@zr_w<W>`` its block error (z_r held
+  fixed), and ``z_r@zr_w<W>`` its z_r. The main estimator
   (W = ``ZR_WINDOW``, 0.25 d) is summary.json's M* itself. Beside them the sample-adaptive rule
   (``ZR_ADAPTIVE``, ``M_star@zr_n<N>``: each box's fit window grown from ±``ZR_WINDOW`` until it holds N
   independent grain samples, ``reference_height``'s ``min_samples``; summary.json's ``M_star_adaptive``), the one
-  that converges in dilute saltation on the paper's slab (docs/results/paper/README.md, "z_r on the paper's slab");
+  that converges in dilute saltation on the paper's slab (docs/results/paper/README.md, "z_r on the paper's slab")
+  and the fit's main rule (``paper_fit.MAIN_RULE``), with its jackknife errors ``z_r_err@zr_n<N>``,
+  ``M_star_err_zr@zr_n<N>`` as summary.json's rule has them;
 * **the terms of the load law at z_r** (issue item 4, ``bed_friction``): ``mu_zr`` ± ``mu_zr_err`` = −P_zx/P_zz at
   summary.json's z_r, ``P_zz_zr`` (≈ M*: the weight above z_r), ``shear_zr`` = −P_zx(z_r), ``Theta_f_zr`` = Θ −
-  shear_zr (the fluid shear left at the bed; α = 0 only), and ``mu_zr@<estimator>`` at each estimator's z_r.
+  shear_zr (the fluid shear left at the bed; α = 0 only), and ``mu_zr@<estimator>`` ± ``mu_zr_err@<estimator>``
+  at each estimator's z_r.
 
 Reads files only (``demcouple.io.run_folder.open_run``), so a row can be rebuilt from any run folder.
 """
@@ -119,9 +123,14 @@ def run_numbers(run_dir: str | Path, group: str = "", estimators: tuple[float, .
                            + [(adaptive_name(n), ZR_WINDOW, n) for n in adaptive]):
             surface = bed_surface_from_rows(rows, t_from, window=w, min_samples=n)
             row[f"M_star@{name}"] = surface.M_star if surface else float("nan")
+            row[f"M_star_err@{name}"] = surface.M_star_err if surface else float("nan")
             row[f"z_r@{name}"] = surface.z_r if surface else float("nan")
             at = bed_friction(rows, row[f"z_r@{name}"], t_from)
             row[f"mu_zr@{name}"] = at.mu if at else float("nan")
+            row[f"mu_zr_err@{name}"] = at.mu_err if at else float("nan")
+        for n in adaptive:  # the fit's main rule (paper_fit.MAIN_RULE) with the errors summary.json's rule has
+            name = adaptive_name(n)
+            row[f"z_r_err@{name}"], row[f"M_star_err_zr@{name}"] = z_r_jackknife(rows, t_from, min_samples=n)
     friction = bed_friction(rows, float(row["z_r"]) if row["z_r"] is not None else math.nan, t_from)
     nan = float("nan")
     row["mu_zr"], row["mu_zr_err"] = (friction.mu, friction.mu_err) if friction else (nan, nan)

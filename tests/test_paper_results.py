@@ -100,12 +100,17 @@ def test_a_measured_theta_series_is_a_group_of_the_fit_and_single_measured_point
     creyssels = [row("measurements_creyssels2009", 2040.8, 35.5, th) for th in (0.1, 0.07, 0.05)]
     flume = [row("measurements_mpm1948", 2.68, 1522.2, 0.1, alpha=a) for a in (0.3, 0.56, 0.75)]
     damped = [row("measurements_mpm1948_phi_damped", 2.68, 1522.2, 0.1, alpha=0.3, mixing_length_bed="phi_damped")]
-    rows = law + creyssels[:2] + flume + damped
-    assert paper.fit_rows(rows) == law  # two Creyssels runs: not a series yet
-    assert paper.fit_rows(law + creyssels + flume + damped) == law + creyssels
-    assert paper.fit_rows(law + creyssels[:2], min_runs=2) == law + creyssels[:2]
+    def kept(rows, **options):
+        return [(r["sweep"], r["point"]) for r in paper.fit_rows(rows, **options)]
+
+    def names(rows):
+        return [(r["sweep"], r["point"]) for r in rows]
+
+    assert kept(law + creyssels[:2] + flume + damped) == names(law)  # two Creyssels runs: not a series yet
+    assert kept(law + creyssels + flume + damped) == names(law + creyssels)
+    assert kept(law + creyssels[:2], min_runs=2) == names(law + creyssels[:2])
     variant = [dict(r, mixing_length_bed="phi_damped") for r in creyssels[:2]]  # one model's runs are one series
-    assert paper.fit_rows(creyssels[:2] + variant) == []
+    assert kept(creyssels[:2] + variant) == []
 
 
 def test_collect_adds_finished_runs_and_keeps_rows_run_elsewhere(make_scene, tmp_path):

@@ -250,13 +250,14 @@ def _reference_height_of(rows: dict, sel: np.ndarray, span: float, window: float
 
 def z_r_jackknife(rows: dict, t_from: float = -math.inf, t_to: float = math.inf, window: float = ZR_WINDOW,
                   n_blocks: int = JACKKNIFE_BLOCKS, decorrelation_time: float = DECORRELATION_TIME,
-                  min_rows: int = MIN_ROWS) -> tuple[float, float]:
+                  min_rows: int = MIN_ROWS, min_samples: float = 0.0) -> tuple[float, float]:
     """Statistical errors (σ_z_r [d], σ_M*) of ``bed_surface_from_rows`` over the same window: the delete-one-block
     jackknife (``steady_averages.jackknife_error``, ``n_blocks`` contiguous blocks of rows) of z_r and of M* taken at
     each delete's own z_r. The block error of M* (``BedSurface.M_star_err``) holds z_r fixed; σ_M* here also
     carries the scatter of the argmax z_r, which where the load changes steeply with height (high Θ, dilute
     saltation) is the larger part. A delete's window counts as (n − n_b)/n of the window's length for the
-    rarefied-box merge. (NaN, NaN) where the window has too few rows or a delete finds no z_r."""
+    rarefied-box merge. ``min_samples`` > 0: the same for the sample-adaptive rule (``bed_surface_from_rows``).
+    (NaN, NaN) where the window has too few rows or a delete finds no z_r."""
     sel = rows_in_window(rows, t_from, t_to)
     if sel.size < max(min_rows, 2):
         return math.nan, math.nan
@@ -266,7 +267,8 @@ def z_r_jackknife(rows: dict, t_from: float = -math.inf, t_to: float = math.inf,
 
     def estimate(keep: np.ndarray):
         kept = sel[keep]
-        z_r = _reference_height_of(rows, kept, span * kept.size / sel.size, window, decorrelation_time)
+        z_r = _reference_height_of(rows, kept, span * kept.size / sel.size, window, decorrelation_time,
+                                   min_samples)
         if not math.isfinite(z_r):
             return (math.nan, math.nan)
         w = np.asarray(rows["n_samples"], float)[kept]

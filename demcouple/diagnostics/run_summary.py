@@ -63,6 +63,14 @@ class SteadyStateTracker:
         self.check_passed = current.steady
 
 
+def transport_velocity(q: float, q_err: float, m: float, m_err: float) -> tuple[float, float]:
+    """(v̄x*, its error) = Q*/M* with the relative errors of Q* and M* added in quadrature (independent); NaN
+    where M* <= 0 (no load: no velocity), the error NaN where Q* = 0 (no relative error)."""
+    vx = q / m if m > 0 else float("nan")
+    err = abs(vx) * math.hypot(q_err / q, m_err / m) if m > 0 and q != 0 else float("nan")
+    return vx, err
+
+
 def top_wall_summary(height: float, hits: int, z_max_reached: float, top_wall_bound: float) -> dict:
     """Did grains reach the reflective top? ``z_max_reached``: the highest grain top at the time-series
     samples [d] (near a hop's apex z moves g~ dt_s^2/8 between samples), or domain.height once a grain was
@@ -187,11 +195,7 @@ def run_summary(scene, series: dict, rows: dict | None, steady: SteadyStateTrack
             "Q* cos(alpha)/2 = 0 (no transport): the relative residual of Eq. (2) is undefined"
             if out["Q_star"] == 0 else "Q_star, D_c_star or D_d_star not determined")
     q, m = out["Q_star"], out["M_star"]
-    out["vx_star"] = q / m if m > 0 else float("nan")
-    if m > 0 and q != 0:
-        out["vx_star_err"] = abs(out["vx_star"]) * math.hypot(out["Q_star_err"] / q, out["M_star_err"] / m)
-    else:
-        out["vx_star_err"] = float("nan")
+    out["vx_star"], out["vx_star_err"] = transport_velocity(q, out["Q_star_err"], m, out["M_star_err"])
     if not m > 0:
         reasons["vx_star"] = reasons["vx_star_err"] = "M_star = 0 or not determined: vx = Q/M is undefined"
     elif q == 0:

@@ -382,3 +382,31 @@ def test_model_variants_are_fitted_on_their_own(tmp_path):
     assert g["Theta_t"]["value"] == pytest.approx(tt, rel=1e-8) and g["vx_t"]["value"] == pytest.approx(vx, rel=1e-8)
     write_runs_csv(default + variant, tmp_path / "runs.csv")
     assert compare_fits(fit_from_csv(tmp_path / "runs.csv"), fit) == []
+
+
+def test_the_main_rule_replaces_every_z_r_number_where_it_moved_z_r_and_nothing_where_it_did_not():
+    """with_main_rule: a row whose adaptive z_r moved takes the rule's M*, its errors, z_r, mu(z_r), v̄x* = Q*/M*
+    with the error in quadrature, and forgets what was measured at summary.json's z_r only; a row where the rule
+    found the same z_r keeps its own errors where the rule's are missing; a row without the rule keeps summary.json's
+    numbers and says so."""
+    from postprocess.paper_fit import MAIN_RULE, SUMMARY_RULE_ONLY, with_main_rule
+
+    base = {"s": 2000.0, "Ga": 5.0, "alpha_deg": 0.0, "Theta": 0.1, "Q_star": 0.07, "Q_star_err": 0.0007,
+            "M_star": 0.135, "M_star_err": 0.005, "vx_star": 0.07 / 0.135, "vx_star_err": 0.02, "z_r": 10.43,
+            "z_r_err": 0.7, "M_star_err_zr": 0.03, "mu_zr": 0.69, "mu_zr_err": 0.01, "P_zz_zr": 0.13,
+            "shear_zr": 0.09, "Theta_f_zr": 0.01, "drift_z_r": 4.4, "M_star@zr_w0.25": 0.135}
+    moved = dict(base, **{f"M_star@{MAIN_RULE}": 0.164, f"M_star_err@{MAIN_RULE}": 0.004, f"z_r@{MAIN_RULE}": 9.54,
+                          f"z_r_err@{MAIN_RULE}": 0.05, f"M_star_err_zr@{MAIN_RULE}": 0.006,
+                          f"mu_zr@{MAIN_RULE}": 0.6, f"mu_zr_err@{MAIN_RULE}": 0.02})
+    same = dict(base, **{f"M_star@{MAIN_RULE}": 0.135, f"z_r@{MAIN_RULE}": 10.43})  # older row: no rule errors
+    unmoved_lacking = dict(same, **{f"z_r@{MAIN_RULE}": 10.0})  # the rule moved z_r but gave no errors
+    a, b, c, d = with_main_rule([moved, same, unmoved_lacking, base])
+    assert (a["M_star"], a["M_star_err"], a["z_r"], a["z_r_err"], a["M_star_err_zr"], a["mu_zr"], a["mu_zr_err"]) \
+        == (0.164, 0.004, 9.54, 0.05, 0.006, 0.6, 0.02)
+    assert a["vx_star"] == pytest.approx(0.07 / 0.164)
+    assert a["vx_star_err"] == pytest.approx(0.07 / 0.164 * math.hypot(0.0007 / 0.07, 0.004 / 0.164))
+    assert all(math.isnan(a[k]) for k in SUMMARY_RULE_ONLY) and a["z_r_rule"] == MAIN_RULE
+    assert a["M_star@zr_w0.25"] == 0.135 and moved["M_star"] == 0.135  # summary's M* kept; the input untouched
+    assert {k: b[k] for k in base} == base and b["z_r_rule"] == MAIN_RULE
+    assert c["M_star"] == 0.135 and math.isnan(c["M_star_err"]) and math.isnan(c["z_r_err"])
+    assert {k: d[k] for k in base} == base and d["z_r_rule"] == "summary"

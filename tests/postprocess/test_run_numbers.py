@@ -168,6 +168,24 @@ def test_z_r_of_identical_rows_has_no_scatter_and_of_a_real_run_a_finite_one(tin
     assert (row["z_r_err"], row["M_star_err_zr"]) == (z_err, m_err) == (s["z_r_err"], s["M_star_err_zr"])
 
 
+def test_every_rule_carries_its_own_errors_and_the_adaptive_rule_its_jackknife(tiny_run):
+    """M_star_err@<est>: the block error at that estimator's z_r (summary.json's for its own rule); the adaptive
+    rule's jackknife is z_r_jackknife with its min_samples, which with min_samples = 0 is summary.json's rule."""
+    from demcouple.diagnostics.bed_surface import z_r_jackknife
+
+    run = open_run(tiny_run)
+    rows, s = run.profile_rows, run.summary
+    row = rn.run_numbers(tiny_run, adaptive=(100.0,))
+    assert row[f"M_star_err@{rn.estimator_name(ZR_WINDOW)}"] == s["M_star_err"]
+    surface = bed_surface_from_rows(rows, s["steady_from"], min_samples=100.0)
+    assert row["M_star_err@zr_n100"] == surface.M_star_err and math.isfinite(surface.M_star_err)
+    assert (row["z_r_err@zr_n100"], row["M_star_err_zr@zr_n100"]) == z_r_jackknife(rows, s["steady_from"],
+                                                                                   min_samples=100.0)
+    assert z_r_jackknife(rows, s["steady_from"], min_samples=0.0) == (s["z_r_err"], s["M_star_err_zr"])
+    assert all(math.isfinite(row[k]) and row[k] >= 0 for k in ("z_r_err@zr_n100", "M_star_err_zr@zr_n100"))
+    assert row["mu_zr_err@zr_n100"] >= 0
+
+
 def test_convergence_plot_of_a_window_without_rows_is_a_figure_that_says_so(tmp_path):
     rows = [{"kind": kind, "estimator": "zr_w0.25", "window_d": 0.25, "t_span": 0.0, "stride": 1, "n_rows": 0,
              "n_samples": 0, "z_r": float("nan"), "M_star": float("nan"), "M_star_err": float("nan")}
