@@ -778,9 +778,11 @@ def report(fit: dict, rows: Sequence[dict], table: Sequence[dict], summary: Mapp
         lines += ["", "Groups not fitted (fewer than 3 runs): " + "; ".join(fit["skipped_groups"]) + "."]
     lines += ["", "## Per run", "",
               "Window: t ≥ steady_from (summary.json). Drift: (second half − first half)/mean of the window, "
-              "± its error; drift M*: the load above the window's z_r, held fixed in both halves; ok = within 2σ "
-              "for both Q* and M*. Δz_r: z_r of the second half − z_r of the first, each half with its own z_r "
-              "(the estimator's scatter, not a drift of the load). z_r ± its jackknife error (10 blocks); M* ± its "
+              "± its error; drift M*: the load above the window's z_r (summary.json's rule), held fixed in both "
+              "halves; ok = within 2σ for both Q* and M*. Δz_r: z_r of the second half − z_r of the first, each "
+              "half with its own z_r (the estimator's scatter, not a drift of the load; – where the fit's z_r rule "
+              "moved z_r). M*, v̄x*, z_r and μ(z_r) are the fit's main z_r rule's (fit.json main_z_r_rules). "
+              "z_r ± its jackknife error (10 blocks); M* ± its "
               "block error (z_r fixed), in brackets its jackknife error with z_r re-estimated, which carries z_r's "
               "scatter (postprocess/run_numbers.py). †: a row written before z_r was held fixed "
               "(its run folder is not on the machine that wrote this table): its drift M* is at each half's own "
