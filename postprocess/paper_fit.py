@@ -47,9 +47,9 @@ from .run_numbers import ZR_ADAPTIVE, adaptive_name
 from .runs_table import RUN_COLUMNS, group_label, model_variant, read_runs_csv, write_runs_csv
 from .scaling import FitValue, PooledEq1Fit, fit_eq1, fit_pooled_c_M, fit_pooled_mu_b, fit_threshold_slope
 
-__all__ = ["RUN_COLUMNS", "MAIN_ESTIMATOR", "MAIN_RULE", "MIN_RUNS", "WEIGHTS", "with_main_rule", "group_label", "write_runs_csv", "read_runs_csv",
-           "fit_paper", "fit_paper_models",
-           "fit_from_csv", "write_fit_json", "read_fit_json", "compare_fits", "eq1_residuals"]
+__all__ = ["RUN_COLUMNS", "MAIN_ESTIMATOR", "MAIN_RULE", "MIN_RUNS", "WEIGHTS", "with_main_rule", "group_label",
+           "write_runs_csv", "read_runs_csv", "fit_paper", "fit_paper_models", "fit_from_csv", "write_fit_json",
+           "read_fit_json", "compare_fits", "eq1_residuals"]
 
 MAIN_ESTIMATOR = "main"  # the rows' own M* column (the driver's: MAIN_RULE's where a run has it, with_main_rule)
 MIN_RUNS = 3  # fewest runs of a group that fit_paper fits (a line M*(Theta) and Eq. (1) need 3 for an interval)
@@ -308,7 +308,8 @@ def fit_paper(rows: Sequence[dict], level: float = 0.95, drop_unsteady: bool = F
         "n_runs": len(rows),
         "n_runs_fitted": int(sum(g["n_runs"] for g in main["groups"].values())),
         # which z_r rule each run's own M* (the main estimator) is from (with_main_rule's z_r_rule)
-        "main_z_r_rules": dict(sorted(collections.Counter(str(r.get("z_r_rule") or "summary") for r in used).items())),
+        "main_z_r_rules": dict(sorted(collections.Counter(str(r.get("z_r_rule") or "summary")
+                                                          for r in used).items())),
         "n_unsteady": len(unsteady),
         "unsteady_points": unsteady,
         "n_nonfinite": len(nonfinite),

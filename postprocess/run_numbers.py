@@ -19,8 +19,8 @@ averaging window (t >= ``steady_from``, the summary's own), plus what the issue 
 * **M* under other reasonable z_r estimators** (issue item 2, carried as a systematic error in the fits):
   ``M_star@zr_w<W>`` = M* with z_r from the same rows and window but the local line fit of d<v_x>/dz over ±W d
   (``ZR_ESTIMATORS``; W = 0 is the raw centred difference), ``M_star_err@zr_w<W>`` its block error (z_r held
-  fixed), and ``z_r@zr_w<W>`` its z_r. The main estimator
-  (W = ``ZR_WINDOW``, 0.25 d) is summary.json's M* itself. Beside them the sample-adaptive rule
+  fixed), and ``z_r@zr_w<W>`` its z_r. summary.json's
+  rule (W = ``ZR_WINDOW``, 0.25 d) gives summary.json's M* itself. Beside them the sample-adaptive rule
   (``ZR_ADAPTIVE``, ``M_star@zr_n<N>``: each box's fit window grown from ±``ZR_WINDOW`` until it holds N
   independent grain samples, ``reference_height``'s ``min_samples``; summary.json's ``M_star_adaptive``), the one
   that converges in dilute saltation on the paper's slab (docs/results/paper/README.md, "z_r on the paper's slab")
