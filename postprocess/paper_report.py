@@ -29,6 +29,9 @@ def _plt():
 
 
 def _save(plt, fig, path: Path) -> Path:
+    from .plots import tidy_log_labels
+
+    tidy_log_labels(fig)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)

@@ -22,7 +22,7 @@ from demcouple.constants import KAPPA  # noqa: E402
 from . import laws, measurements  # noqa: E402
 from .transport import dissipation_split, transport_layer_thickness  # noqa: E402
 
-__all__ = ["load_creyssels", "fig1", "fig2", "fig2_lines", "fig2_labels", "fig3b", "fig4", "fig_s1", "fig_s2",
+__all__ = ["load_creyssels", "tidy_log_labels", "fig1", "fig2", "fig2_lines", "fig2_labels", "fig3b", "fig4", "fig_s1", "fig_s2",
            "all_figures"]
 
 # measurement data ship inside the package (pyproject package-data); each file's header names source and citation
@@ -38,9 +38,35 @@ def _write_csv(path: Path, header: Sequence[str], rows) -> None:
             w.writerow([f"{v:.10g}" if isinstance(v, (float, np.floating)) else v for v in r])
 
 
+LOG_LABEL_SUBS_SHORT = (1.0, 2.0, 5.0)  # labels of a log axis shorter than LOG_SHORT_DECADES: 1, 2, 5 x 10^k
+LOG_SHORT_DECADES = 2.0
+
+
+def tidy_log_labels(fig) -> None:
+    """Log axes of ``fig`` labelled at 1, 2, 5 × 10^k where they span under ``LOG_SHORT_DECADES`` decades, at the
+    decades otherwise, and never on the minor ticks: on a short axis matplotlib labels the minor ticks and the
+    labels overlap. Limits are left as drawn (call after the data)."""
+    from matplotlib import ticker
+
+    for ax in fig.axes:
+        for axis, get_lim, set_lim in ((ax.xaxis, ax.get_xlim, ax.set_xlim), (ax.yaxis, ax.get_ylim, ax.set_ylim)):
+            lim = get_lim()
+            lo, hi = sorted(lim)
+            if axis.get_scale() != "log" or not lo > 0:
+                continue
+            short = math.log10(hi / lo) < LOG_SHORT_DECADES
+            axis.set_major_locator(ticker.LogLocator(subs=LOG_LABEL_SUBS_SHORT if short else (1.0,)))
+            # minor_thresholds inf: label every located tick (the default thins them by the axis' span)
+            axis.set_major_formatter(ticker.LogFormatterSciNotation(labelOnlyBase=not short,
+                                                                    minor_thresholds=(math.inf, math.inf)))
+            axis.set_minor_formatter(ticker.NullFormatter())
+            set_lim(*lim)  # a new locator must not move the limits drawn
+
+
 def _save(fig, out_dir: Path, name: str) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
     png = out_dir / f"{name}.png"
+    tidy_log_labels(fig)
     fig.tight_layout()
     fig.savefig(png, dpi=120)
     plt.close(fig)

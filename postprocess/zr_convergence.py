@@ -87,7 +87,8 @@ def plot(table: list[dict], path, title: str = "") -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import matplotlib.ticker
+
+    from .plots import tidy_log_labels
 
     finite = [r for r in table if math.isfinite(r["z_r"])]
     full = [r["z_r"] for r in finite if r["kind"] == "samples" and r["stride"] == 1] or [r["z_r"] for r in finite]
@@ -111,10 +112,6 @@ def plot(table: list[dict], path, title: str = "") -> None:
     axes[1].set_xlabel("profile samples (rows thinned, full window)")
     if any(r["n_samples"] > 0 for r in table if r["kind"] == "samples"):  # a window without rows has none
         axes[1].set_xscale("log")
-        # labels at 1, 2, 5 x 10^k only: matplotlib's labelled minor ticks overlap on a one-decade axis
-        axes[1].xaxis.set_major_locator(matplotlib.ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
-        axes[1].xaxis.set_major_formatter(matplotlib.ticker.LogFormatterSciNotation(labelOnlyBase=False))
-        axes[1].xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     if not finite:
         for ax in axes:
             ax.text(0.5, 0.5, "z_r not determined\n(too few profile rows in the window)", ha="center",
@@ -123,6 +120,7 @@ def plot(table: list[dict], path, title: str = "") -> None:
     axes[0].legend(fontsize=7)
     if title:
         fig.suptitle(title, fontsize=9)
+    tidy_log_labels(fig)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
