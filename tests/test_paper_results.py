@@ -100,6 +100,7 @@ def test_a_measured_theta_series_is_a_group_of_the_fit_and_single_measured_point
     creyssels = [row("measurements_creyssels2009", 2040.8, 35.5, th) for th in (0.1, 0.07, 0.05)]
     flume = [row("measurements_mpm1948", 2.68, 1522.2, 0.1, alpha=a) for a in (0.3, 0.56, 0.75)]
     damped = [row("measurements_mpm1948_phi_damped", 2.68, 1522.2, 0.1, alpha=0.3, mixing_length_bed="phi_damped")]
+
     def kept(rows, **options):
         return [(r["sweep"], r["point"]) for r in paper.fit_rows(rows, **options)]
 
